@@ -1,0 +1,44 @@
+# Two entry points on a fresh machine: `make demo` and `make test`. Both do the whole set-up first.
+SHELL := /bin/bash
+PYTHON ?= python3.11
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+SYSTEM_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1 libosmesa6
+export MUJOCO_GL ?= egl
+
+.PHONY: demo test setup system-packages lint bench clean devkit-check
+
+setup: $(STAMP)
+
+system-packages:
+	@missing=""; for p in $(SYSTEM_PACKAGES); do \
+	  dpkg-query -W -f='$${Status}' $$p 2>/dev/null | grep -q "ok installed" || missing="$$missing $$p"; \
+	done; \
+	if [ -n "$$missing" ]; then \
+	  echo "installing offscreen-rendering packages:$$missing"; \
+	  SUDO=""; [ "$$(id -u)" -ne 0 ] && SUDO=sudo; \
+	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq $$missing; \
+	fi
+
+$(STAMP): pyproject.toml setup.py | system-packages
+	@command -v $(PYTHON) >/dev/null || { echo "error: $(PYTHON) not found (Python >= 3.11 is required)"; exit 1; }
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	# torch first and pinned, so nothing resolves a CUDA build of plain `torch`.
+	$(PY) -m pip install -q torch==2.13.0
+	$(PY) -m pip install -q -e '.[test]'
+	touch $(STAMP)
+
+test: system-packages $(STAMP)
+	$(VENV)/bin/ruff check tolid_sim tolid tests bench
+	$(VENV)/bin/pytest tests
+
+demo: system-packages $(STAMP)
+	$(VENV)/bin/tolid-sim demo
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check tolid_sim tolid tests bench
+
+clean:
+	rm -rf $(VENV) build *.egg-info

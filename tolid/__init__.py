@@ -1,0 +1,1 @@
+"""TOLiD: LiDAR pretraining by distillation from a vision foundation model."""

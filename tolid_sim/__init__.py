@@ -1,0 +1,1 @@
+"""tolid-sim: simulated camera-LiDAR corpora."""
