@@ -1,0 +1,42 @@
+# nuScenes: Velodyne HDL-32E on the roof and six 1600x900 cameras (Renault Zoe platform).
+# Values from the nuScenes devkit calibration of a typical log; camera rotations keep only the yaw of
+# the optical axis (the real ones carry sub-degree pitch and roll).
+name: nuscenes
+description: nuScenes rig - HDL-32E (32 beams, 20 Hz) + 6 cameras 1600x900
+lidars:
+  - name: LIDAR_TOP
+    mount: {translation: [0.944, 0.0, 1.840], rpy_deg: [0.0, 0.0, -90.0]}
+    beams:
+      # HDL-32E elevation table in laser (ring) order: the firing order interleaves lower and upper halves.
+      elevation_deg: [-30.67, -9.33, -29.33, -8.00, -28.00, -6.67, -26.67, -5.33, -25.33, -4.00, -24.00,
+                      -2.67, -22.67, -1.33, -21.33, 0.00, -20.00, 1.33, -18.67, 2.67, -17.33, 4.00, -16.00,
+                      5.33, -14.67, 6.67, -13.33, 8.00, -12.00, 9.33, -10.67, 10.67]
+      # 32 lasers fired one after another, 1.152 us apart, within each 46.08 us firing cycle.
+      time_offset_us: [0.000, 1.152, 2.304, 3.456, 4.608, 5.760, 6.912, 8.064, 9.216, 10.368, 11.520,
+                       12.672, 13.824, 14.976, 16.128, 17.280, 18.432, 19.584, 20.736, 21.888, 23.040,
+                       24.192, 25.344, 26.496, 27.648, 28.800, 29.952, 31.104, 32.256, 33.408, 34.560,
+                       35.712]
+    azimuth: {fov_deg: 360.0, columns: 1084}   # ~1/3 deg at 20 Hz
+    rate_hz: 20
+    range_m: {min: 1.0, max: 100.0}
+    noise: {range_std_m: 0.02}
+    divergence: {horizontal_mrad: 3.3, vertical_mrad: 1.7, subrays: 1}
+    drop: {model: physical, general_rate: 0.02, snr_threshold: 1.0e-4, softness: 0.5}
+    intensity: {model: physical, atmosphere_attenuation: 0.004, scale: 255.0}
+    rolling: true
+    motion_compensate: true
+cameras:
+  - {name: CAM_FRONT, size: [1600, 900], intrinsics: {fx: 1266.4, fy: 1266.4, cx: 816.3, cy: 491.5},
+     mount: {translation: [1.70, 0.02, 1.51], yaw_deg: 0.3}, rate_hz: 12}
+  - {name: CAM_FRONT_RIGHT, size: [1600, 900], intrinsics: {fx: 1260.9, fy: 1260.9, cx: 808.0, cy: 495.3},
+     mount: {translation: [1.55, -0.49, 1.50], yaw_deg: -56.4}, rate_hz: 12}
+  - {name: CAM_BACK_RIGHT, size: [1600, 900], intrinsics: {fx: 1259.5, fy: 1259.5, cx: 807.3, cy: 501.2},
+     mount: {translation: [1.01, -0.48, 1.56], yaw_deg: -110.8}, rate_hz: 12}
+  - {name: CAM_BACK, size: [1600, 900], intrinsics: {fx: 809.2, fy: 809.2, cx: 829.2, cy: 481.8},
+     mount: {translation: [0.03, 0.00, 1.58], yaw_deg: 179.9}, rate_hz: 12}
+  - {name: CAM_BACK_LEFT, size: [1600, 900], intrinsics: {fx: 1256.7, fy: 1256.7, cx: 792.1, cy: 492.8},
+     mount: {translation: [1.04, 0.48, 1.59], yaw_deg: 108.6}, rate_hz: 12}
+  - {name: CAM_FRONT_LEFT, size: [1600, 900], intrinsics: {fx: 1272.6, fy: 1272.6, cx: 826.6, cy: 479.8},
+     mount: {translation: [1.52, 0.49, 1.51], yaw_deg: 55.2}, rate_hz: 12}
+render: {shadows: true, quality: medium, jpeg_quality: 90}
+ego: {length: 4.084, width: 1.730, height: 1.562, rear_overhang: 0.75}   # Renault Zoe; overhang approx.

@@ -1,0 +1,24 @@
+# Extra: an Ouster OS1-128 (uniform 45 deg VFOV, 1024 columns at 10 Hz) with four 100-deg cameras.
+# The camera rig is synthetic (no public dataset pairs it with an OS1-128).
+name: ouster128
+description: Ouster OS1-128 (128 uniform beams, 10 Hz, 1024 columns) + 4 cameras 1280x720
+lidars:
+  - name: OS1_128
+    mount: {translation: [1.10, 0.0, 1.90], rpy_deg: [0.0, 0.0, 0.0]}
+    beams:
+      elevation_deg: {min: -22.5, max: 22.5, count: 128}
+    azimuth: {fov_deg: 360.0, columns: 1024}
+    rate_hz: 10
+    range_m: {min: 0.5, max: 120.0}
+    noise: {range_std_m: 0.03}
+    drop: {model: physical, general_rate: 0.01, snr_threshold: 1.0e-4, softness: 0.5}
+    intensity: {model: physical, atmosphere_attenuation: 0.004, scale: 255.0}
+    rolling: true
+    motion_compensate: true
+cameras:
+  - {name: CAM_FRONT, size: [1280, 720], intrinsics: {hfov_deg: 100.0}, mount: {translation: [1.6, 0.0, 1.7], yaw_deg: 0.0}}
+  - {name: CAM_LEFT, size: [1280, 720], intrinsics: {hfov_deg: 100.0}, mount: {translation: [1.1, 0.4, 1.7], yaw_deg: 90.0}}
+  - {name: CAM_BACK, size: [1280, 720], intrinsics: {hfov_deg: 100.0}, mount: {translation: [0.6, 0.0, 1.7], yaw_deg: 180.0}}
+  - {name: CAM_RIGHT, size: [1280, 720], intrinsics: {hfov_deg: 100.0}, mount: {translation: [1.1, -0.4, 1.7], yaw_deg: -90.0}}
+render: {shadows: true, quality: medium, jpeg_quality: 90}
+ego: {length: 4.6, width: 1.9, height: 1.6, rear_overhang: 1.0}

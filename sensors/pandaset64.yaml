@@ -1,0 +1,38 @@
+# PandaSet with the Hesai Pandar64 spinning LiDAR and six 1920x1080 cameras.
+# Camera yaws and mount positions are approx. (front fx ~1970 = ~52 deg HFOV, others fx ~930 = ~92 deg).
+name: pandaset64
+description: PandaSet rig - Hesai Pandar64 (64 non-uniform beams, 10 Hz) + 6 cameras 1920x1080
+lidars:
+  - name: PANDAR64
+    mount: {translation: [1.20, 0.0, 1.95], rpy_deg: [0.0, 0.0, 0.0]}
+    beams:
+      # Pandar64 table (approx., from the user manual): dense ~0.17 deg band from +2 to -6 deg, sparse edges.
+      elevation_deg: [14.882, 11.032, 8.059, 5.057, 3.04, 2.028, 1.86, 1.688, 1.522, 1.351, 1.184, 1.013,
+                      0.846, 0.675, 0.508, 0.337, 0.169, 0.0, -0.169, -0.337, -0.508, -0.675, -0.845, -1.013,
+                      -1.184, -1.351, -1.522, -1.688, -1.86, -2.028, -2.198, -2.365, -2.536, -2.7, -2.873,
+                      -3.04, -3.21, -3.375, -3.548, -3.712, -3.884, -4.05, -4.221, -4.385, -4.558, -4.72,
+                      -4.892, -5.057, -5.229, -5.391, -5.565, -5.726, -5.898, -6.061, -7.063, -8.059, -9.06,
+                      -9.885, -11.032, -12.006, -12.974, -13.93, -18.889, -24.897]
+    azimuth: {fov_deg: 360.0, resolution_deg: 0.2}   # 1800 columns
+    rate_hz: 10
+    range_m: {min: 0.3, max: 200.0}
+    noise: {range_std_m: 0.02}
+    drop: {model: physical, general_rate: 0.02, snr_threshold: 1.0e-4, softness: 0.5}
+    intensity: {model: physical, atmosphere_attenuation: 0.004, scale: 255.0}
+    rolling: true
+    motion_compensate: true
+cameras:
+  - {name: front_camera, size: [1920, 1080], intrinsics: {fx: 1970.0, fy: 1970.0, cx: 960.0, cy: 540.0},
+     mount: {translation: [1.60, 0.0, 1.75], yaw_deg: 0.0}, rate_hz: 10}
+  - {name: front_left_camera, size: [1920, 1080], intrinsics: {fx: 930.0, fy: 930.0, cx: 960.0, cy: 540.0},
+     mount: {translation: [1.50, 0.30, 1.75], yaw_deg: 55.0}, rate_hz: 10}
+  - {name: left_camera, size: [1920, 1080], intrinsics: {fx: 930.0, fy: 930.0, cx: 960.0, cy: 540.0},
+     mount: {translation: [1.10, 0.40, 1.75], yaw_deg: 110.0}, rate_hz: 10}
+  - {name: back_camera, size: [1920, 1080], intrinsics: {fx: 930.0, fy: 930.0, cx: 960.0, cy: 540.0},
+     mount: {translation: [0.50, 0.0, 1.75], yaw_deg: 180.0}, rate_hz: 10}
+  - {name: right_camera, size: [1920, 1080], intrinsics: {fx: 930.0, fy: 930.0, cx: 960.0, cy: 540.0},
+     mount: {translation: [1.10, -0.40, 1.75], yaw_deg: -110.0}, rate_hz: 10}
+  - {name: front_right_camera, size: [1920, 1080], intrinsics: {fx: 930.0, fy: 930.0, cx: 960.0, cy: 540.0},
+     mount: {translation: [1.50, -0.30, 1.75], yaw_deg: -55.0}, rate_hz: 10}
+render: {shadows: true, quality: medium, jpeg_quality: 90}
+ego: {length: 4.90, width: 1.95, height: 1.75, rear_overhang: 1.0}   # Chrysler Pacifica, approx.

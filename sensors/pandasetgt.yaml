@@ -1,0 +1,26 @@
+# PandaSet with the Hesai PandarGT forward-facing LiDAR (~150 channels, 60 deg HFOV) and the 3 front
+# cameras used by the TOLiD paper. VFOV and resolutions approx. (image-like MEMS scan, uniform here).
+name: pandasetgt
+description: PandaSet-GT rig - Hesai PandarGT (150 channels, 60 deg forward FOV, 10 Hz) + 3 front cameras
+lidars:
+  - name: PANDARGT
+    mount: {translation: [1.60, 0.0, 1.80], rpy_deg: [0.0, 0.0, 0.0]}
+    beams:
+      elevation_deg: {min: -10.0, max: 10.0, count: 150}   # VFOV approx. 20 deg, uniform
+    azimuth: {fov_deg: 60.0, center_deg: 0.0, resolution_deg: 0.1}   # 600 columns, approx.
+    rate_hz: 10
+    range_m: {min: 0.5, max: 300.0}
+    noise: {range_std_m: 0.03}
+    drop: {model: physical, general_rate: 0.02, snr_threshold: 1.0e-4, softness: 0.5}
+    intensity: {model: physical, atmosphere_attenuation: 0.004, scale: 255.0}
+    rolling: true
+    motion_compensate: true
+cameras:
+  - {name: front_camera, size: [1920, 1080], intrinsics: {fx: 1970.0, fy: 1970.0, cx: 960.0, cy: 540.0},
+     mount: {translation: [1.60, 0.0, 1.75], yaw_deg: 0.0}, rate_hz: 10}
+  - {name: front_left_camera, size: [1920, 1080], intrinsics: {fx: 930.0, fy: 930.0, cx: 960.0, cy: 540.0},
+     mount: {translation: [1.50, 0.30, 1.75], yaw_deg: 55.0}, rate_hz: 10}
+  - {name: front_right_camera, size: [1920, 1080], intrinsics: {fx: 930.0, fy: 930.0, cx: 960.0, cy: 540.0},
+     mount: {translation: [1.50, -0.30, 1.75], yaw_deg: -55.0}, rate_hz: 10}
+render: {shadows: true, quality: medium, jpeg_quality: 90}
+ego: {length: 4.90, width: 1.95, height: 1.75, rear_overhang: 1.0}

@@ -1,0 +1,32 @@
+# SemanticKITTI (KITTI odometry): Velodyne HDL-64E and the front colour camera cam2 (VW Passat).
+# Mount positions relative to the rear axle are approx. (KITTI gives sensor-to-sensor calibration only):
+# the Velodyne sits 1.73 m above ground, cam2 1.65 m, 0.27 m ahead and 0.06 m to the left.
+name: semantickitti
+description: SemanticKITTI rig - HDL-64E (64 non-uniform beams, 10 Hz) + cam2 1242x375
+lidars:
+  - name: LIDAR_TOP
+    mount: {translation: [1.00, 0.0, 1.73], rpy_deg: [0.0, 0.0, 0.0]}
+    beams:
+      # HDL-64E: upper block of 32 lasers +2.0 ... -8.5 deg (~0.34 deg apart), lower block -8.87 ...
+      # -24.87 deg (~0.52 deg apart). Evenly spaced within each block (approx.; the real table is per unit).
+      elevation_deg: [2.0, 1.661, 1.323, 0.984, 0.645, 0.306, -0.032, -0.371, -0.71, -1.048, -1.387, -1.726,
+                      -2.065, -2.403, -2.742, -3.081, -3.419, -3.758, -4.097, -4.435, -4.774, -5.113, -5.452,
+                      -5.79, -6.129, -6.468, -6.806, -7.145, -7.484, -7.823, -8.161, -8.5, -8.87, -9.386,
+                      -9.902, -10.418, -10.935, -11.451, -11.967, -12.483, -12.999, -13.515, -14.031, -14.547,
+                      -15.064, -15.58, -16.096, -16.612, -17.128, -17.644, -18.16, -18.676, -19.193, -19.709,
+                      -20.225, -20.741, -21.257, -21.773, -22.289, -22.805, -23.322, -23.838, -24.354, -24.87]
+    azimuth: {fov_deg: 360.0, columns: 2048}   # ~0.18 deg at 10 Hz (KITTI range images use 2048)
+    rate_hz: 10
+    range_m: {min: 1.5, max: 120.0}
+    noise: {range_std_m: 0.02}
+    divergence: {horizontal_mrad: 3.0, vertical_mrad: 1.5, subrays: 1}
+    drop: {model: physical, general_rate: 0.02, snr_threshold: 1.0e-4, softness: 0.5}
+    intensity: {model: physical, atmosphere_attenuation: 0.004, scale: 1.0}   # KITTI remission in [0, 1]
+    rolling: true
+    motion_compensate: true
+cameras:
+  # KITTI P2 (rectified cam2): fx = fy = 721.54, principal point (609.56, 172.85).
+  - {name: CAM2, size: [1242, 375], intrinsics: {fx: 721.54, fy: 721.54, cx: 609.56, cy: 172.85},
+     mount: {translation: [1.27, 0.06, 1.65], yaw_deg: 0.0}, rate_hz: 10}
+render: {shadows: true, quality: medium, jpeg_quality: 90}
+ego: {length: 4.77, width: 1.82, height: 1.47, rear_overhang: 1.0}   # VW Passat B6 wagon, approx.

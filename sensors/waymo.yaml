@@ -1,0 +1,45 @@
+# Waymo Open Dataset: top LiDAR (64 non-uniform beams) and 5 cameras, plus the 3 virtual rear cameras
+# of the TOLiD paper (the front cameras' extrinsics rotated 180 deg about the ego z axis).
+# Intrinsics and mount positions are approx. (Waymo publishes per-segment calibration).
+name: waymo
+description: Waymo rig - top LiDAR 64 beams (10 Hz, 2650 columns) + 5 cameras + 3 virtual rear cameras
+lidars:
+  - name: LIDAR_TOP
+    mount: {translation: [1.43, 0.0, 2.18], rpy_deg: [0.0, 0.0, 0.0]}
+    beams:
+      # +2.5 ... -17.5 deg with spacing growing geometrically from 0.18 deg at the top to 0.51 deg at the
+      # bottom (approx. of the published non-uniform table: 0.18 deg top, ~0.6 deg bottom).
+      elevation_deg: [2.5, 2.32, 2.137, 1.951, 1.761, 1.569, 1.373, 1.174, 0.972, 0.766, 0.556, 0.343, 0.127,
+                      -0.093, -0.317, -0.545, -0.777, -1.012, -1.252, -1.495, -1.743, -1.995, -2.251, -2.512,
+                      -2.777, -3.046, -3.32, -3.599, -3.882, -4.171, -4.464, -4.762, -5.065, -5.373, -5.687,
+                      -6.005, -6.329, -6.659, -6.994, -7.335, -7.682, -8.035, -8.393, -8.758, -9.129, -9.506,
+                      -9.889, -10.279, -10.676, -11.079, -11.49, -11.907, -12.331, -12.762, -13.201, -13.647,
+                      -14.101, -14.562, -15.032, -15.509, -15.994, -16.488, -16.99, -17.5]
+    azimuth: {fov_deg: 360.0, columns: 2650}
+    rate_hz: 10
+    range_m: {min: 1.0, max: 75.0}   # Waymo Open truncates the top LiDAR at 75 m
+    noise: {range_std_m: 0.02}
+    drop: {model: physical, general_rate: 0.01, snr_threshold: 1.0e-4, softness: 0.5}
+    intensity: {model: physical, atmosphere_attenuation: 0.004, scale: 1.0}
+    rolling: true
+    motion_compensate: true
+cameras:
+  - {name: FRONT, size: [1920, 1280], intrinsics: {fx: 2055.0, fy: 2055.0, cx: 960.0, cy: 640.0},
+     mount: {translation: [1.54, -0.02, 2.12], yaw_deg: 0.0}, rate_hz: 10}
+  - {name: FRONT_LEFT, size: [1920, 1280], intrinsics: {fx: 2055.0, fy: 2055.0, cx: 960.0, cy: 640.0},
+     mount: {translation: [1.50, 0.10, 2.12], yaw_deg: 45.0}, rate_hz: 10}
+  - {name: FRONT_RIGHT, size: [1920, 1280], intrinsics: {fx: 2055.0, fy: 2055.0, cx: 960.0, cy: 640.0},
+     mount: {translation: [1.50, -0.10, 2.12], yaw_deg: -45.0}, rate_hz: 10}
+  - {name: SIDE_LEFT, size: [1920, 886], intrinsics: {fx: 2055.0, fy: 2055.0, cx: 960.0, cy: 443.0},
+     mount: {translation: [1.25, 0.15, 2.12], yaw_deg: 90.0}, rate_hz: 10}
+  - {name: SIDE_RIGHT, size: [1920, 886], intrinsics: {fx: 2055.0, fy: 2055.0, cx: 960.0, cy: 443.0},
+     mount: {translation: [1.25, -0.15, 2.12], yaw_deg: -90.0}, rate_hz: 10}
+  # Virtual rear cameras (TOLiD paper): FRONT, FRONT_LEFT, FRONT_RIGHT rotated 180 deg about ego z.
+  - {name: REAR, size: [1920, 1280], intrinsics: {fx: 2055.0, fy: 2055.0, cx: 960.0, cy: 640.0},
+     mount: {translation: [-1.54, 0.02, 2.12], yaw_deg: 180.0}, rate_hz: 10}
+  - {name: REAR_LEFT, size: [1920, 1280], intrinsics: {fx: 2055.0, fy: 2055.0, cx: 960.0, cy: 640.0},
+     mount: {translation: [-1.50, -0.10, 2.12], yaw_deg: -135.0}, rate_hz: 10}
+  - {name: REAR_RIGHT, size: [1920, 1280], intrinsics: {fx: 2055.0, fy: 2055.0, cx: 960.0, cy: 640.0},
+     mount: {translation: [-1.50, 0.10, 2.12], yaw_deg: 135.0}, rate_hz: 10}
+render: {shadows: true, quality: medium, jpeg_quality: 90}
+ego: {length: 4.95, width: 1.99, height: 1.78, rear_overhang: 1.0}   # Chrysler Pacifica, approx.

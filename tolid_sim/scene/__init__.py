@@ -1,0 +1,1 @@
+"""Procedural driving scenes built with MjSpec: recipes, assets, motion (imports mujoco)."""

@@ -1,0 +1,212 @@
+"""The scene contract shared by the builder, the LiDAR and the cameras.
+
+A :class:`Scene` is an uncompiled ``mujoco.MjSpec`` whose every geom carries its labels in the geom
+user data (``user = [sim class id, instance id, reflectivity]``, so labels survive MJCF export), plus
+the motion of the ego and of every agent as deterministic functions of time. Moving things are mocap
+bodies; :meth:`CompiledScene.set_time` poses them and runs forward kinematics, so any sensor can be
+evaluated at any instant (rolling sweeps, per-camera timestamps).
+
+Frames: world (z up, ground at z = 0 where the terrain is flat); each moving body's frame is its own
+ego-like frame (x forward, y left, z up, origin at the centre of the rear axle on the ground for
+vehicles, at the footprint centre for others).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import mujoco
+import numpy as np
+
+from .. import geometry
+from ..classes import SIM_INDEX
+
+NUSER_GEOM = 3
+USER_CLASS, USER_INSTANCE, USER_REFLECTIVITY = 0, 1, 2
+EGO_BODY = "ego"
+EGO_GEOM_GROUP = 3
+"""Geom group of the ego vehicle's own body: hidden from cameras, excluded from LiDAR returns."""
+
+
+class Trajectory(Protocol):
+    """Pose of a rigid body as a deterministic function of time (seconds from the scene start)."""
+
+    def pose(self, t: np.ndarray | float) -> np.ndarray:
+        """(..., 4, 4) ``T_world_from_body`` at times ``t`` of shape (...)."""
+        ...
+
+    def velocity(self, t: np.ndarray | float) -> np.ndarray:
+        """(..., 3) world-frame linear velocity of the body origin, m/s."""
+        ...
+
+
+@dataclass(frozen=True)
+class StaticTrajectory:
+    """A body that never moves."""
+
+    T_world_from_body: np.ndarray
+
+    def pose(self, t: np.ndarray | float) -> np.ndarray:
+        t = np.asarray(t, dtype=np.float64)
+        return np.broadcast_to(self.T_world_from_body, t.shape + (4, 4)).copy()
+
+    def velocity(self, t: np.ndarray | float) -> np.ndarray:
+        return np.zeros(np.shape(t) + (3,))
+
+
+@dataclass(frozen=True)
+class ConstantVelocityTrajectory:
+    """Straight-line motion: heading ``yaw`` (rad), speed ``speed`` (m/s) from ``start`` (x, y, z)."""
+
+    start: tuple[float, float, float]
+    yaw: float
+    speed: float
+
+    def pose(self, t: np.ndarray | float) -> np.ndarray:
+        t = np.asarray(t, dtype=np.float64)
+        direction = np.array([np.cos(self.yaw), np.sin(self.yaw), 0.0])
+        pos = np.asarray(self.start) + t[..., None] * self.speed * direction
+        return geometry.make_transform(np.broadcast_to(geometry.yaw_matrix(self.yaw), t.shape + (3, 3)), pos)
+
+    def velocity(self, t: np.ndarray | float) -> np.ndarray:
+        v = self.speed * np.array([np.cos(self.yaw), np.sin(self.yaw), 0.0])
+        return np.broadcast_to(v, np.shape(t) + (3,)).copy()
+
+
+@dataclass(frozen=True)
+class Agent:
+    """A road user: one mocap body holding its geoms, all labelled with ``instance_id``."""
+
+    instance_id: int
+    sim_class: int
+    body_name: str
+    size: tuple[float, float, float]  # length, width, height (m) of its 3D box
+    trajectory: Trajectory
+    box_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)  # box centre in the body frame
+    parked: bool = False
+
+
+@dataclass
+class Scene:
+    """An uncompiled scene: labelled geoms in ``mjspec`` and the motion of the ego and the agents."""
+
+    mjspec: mujoco.MjSpec
+    ego_trajectory: Trajectory
+    agents: list[Agent] = field(default_factory=list)
+    duration: float = 20.0
+    name: str = "scene"
+    seed: int = 0
+
+    def compile(self, add_to_spec: Callable[[mujoco.MjSpec], None] | None = None) -> CompiledScene:
+        """Compile a copy of the spec; ``add_to_spec`` may add cameras (never geoms) before compiling."""
+        spec = self.mjspec.copy() if add_to_spec is not None else self.mjspec
+        if add_to_spec is not None:
+            add_to_spec(spec)
+        model = spec.compile()
+        return CompiledScene(scene=self, model=model)
+
+
+class CompiledScene:
+    """A compiled scene: the MjModel with its per-geom label arrays and time posing."""
+
+    def __init__(self, scene: Scene, model: mujoco.MjModel) -> None:
+        self.scene = scene
+        self.model = model
+        if model.nuser_geom < NUSER_GEOM:
+            raise ValueError("scene geoms carry no labels (nuser_geom < 3); build scenes with scene.builder")
+        user = model.geom_user
+        self.geom_class = np.rint(user[:, USER_CLASS]).astype(np.int16)  # (ngeom,)
+        self.geom_instance = np.rint(user[:, USER_INSTANCE]).astype(np.int32)  # (ngeom,)
+        self.geom_reflectivity = user[:, USER_REFLECTIVITY].astype(np.float32)  # (ngeom,) in [0, 1]
+        self.ego_body_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, EGO_BODY)
+        if self.ego_body_id < 0:
+            raise ValueError(f"scene has no body named {EGO_BODY!r}")
+        self._mocap: list[tuple[int, Trajectory]] = [(self._mocap_id(EGO_BODY), scene.ego_trajectory)]
+        self._mocap += [(self._mocap_id(a.body_name), a.trajectory) for a in scene.agents]
+        body_mocap = model.body_mocapid
+        self.geom_moving = body_mocap[model.geom_bodyid] >= 0  # (ngeom,) geoms on mocap bodies
+
+    def _mocap_id(self, body: str) -> int:
+        bid = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, body)
+        if bid < 0 or self.model.body_mocapid[bid] < 0:
+            raise ValueError(f"scene body {body!r} is missing or not a mocap body")
+        return int(self.model.body_mocapid[bid])
+
+    def new_data(self, t: float = 0.0) -> mujoco.MjData:
+        data = mujoco.MjData(self.model)
+        self.set_time(data, t)
+        return data
+
+    def set_time(self, data: mujoco.MjData, t: float) -> None:
+        """Pose every mocap body at time ``t`` and run forward kinematics (geom_xpos / xmat, cameras)."""
+        for mocap_id, traj in self._mocap:
+            T = traj.pose(t)
+            data.mocap_pos[mocap_id] = T[:3, 3]
+            data.mocap_quat[mocap_id] = geometry.matrix_to_quat(T[:3, :3])
+        data.time = t
+        mujoco.mj_kinematics(self.model, data)
+        mujoco.mj_camlight(self.model, data)
+
+    def T_world_from_ego(self, t: np.ndarray | float) -> np.ndarray:
+        """(..., 4, 4) ego pose at times ``t``."""
+        return self.scene.ego_trajectory.pose(t)
+
+    def boxes(self, t: float) -> list[dict]:
+        """3D boxes of the agents at time ``t`` (world frame): instance, class, centre, size, yaw, speed."""
+        out = []
+        for a in self.scene.agents:
+            T = a.trajectory.pose(t)
+            centre = geometry.transform_points(T, np.asarray([a.box_offset]))[0]
+            yaw = float(np.arctan2(T[1, 0], T[0, 0]))
+            out.append(
+                {
+                    "instance": a.instance_id,
+                    "sim_class": a.sim_class,
+                    "center": centre,
+                    "size": np.asarray(a.size, dtype=np.float64),
+                    "yaw": yaw,
+                    "rotation": geometry.matrix_to_quat(T[:3, :3]),
+                    "velocity": a.trajectory.velocity(t),
+                    "parked": a.parked,
+                }
+            )
+        return out
+
+
+def label_geom(
+    geom: mujoco.MjsGeom, sim_class: int | str, instance: int = 0, reflectivity: float = 0.3
+) -> None:
+    """Store a geom's labels in its user data (class id or name, instance id, reflectivity in [0, 1])."""
+    cls = SIM_INDEX[sim_class] if isinstance(sim_class, str) else int(sim_class)
+    geom.userdata = [float(cls), float(instance), float(reflectivity)]
+
+
+def new_spec(name: str = "scene") -> mujoco.MjSpec:
+    """An empty MjSpec set up for labelled scenes (geom user data, offscreen buffer, no gravity needs)."""
+    spec = mujoco.MjSpec()
+    spec.modelname = name
+    spec.nuser_geom = NUSER_GEOM
+    return spec
+
+
+def add_ego_body(
+    spec: mujoco.MjSpec, length: float, width: float, height: float, rear_overhang: float
+) -> mujoco.MjsBody:
+    """Add the ego mocap body with a box for its chassis (class ``ego``, group :data:`EGO_GEOM_GROUP`)."""
+    body = spec.worldbody.add_body(name=EGO_BODY, mocap=True)
+    g = body.add_geom(name="ego_chassis", type=mujoco.mjtGeom.mjGEOM_BOX, rgba=[0.8, 0.8, 0.85, 1.0])
+    g.group = EGO_GEOM_GROUP
+    label_geom(g, "ego", 0, 0.5)
+    resize_ego(spec, length, width, height, rear_overhang)
+    return body
+
+
+def resize_ego(spec: mujoco.MjSpec, length: float, width: float, height: float, rear_overhang: float) -> None:
+    """Give the ego chassis geom of ``spec`` the rig's vehicle dimensions (metres)."""
+    g = spec.geom("ego_chassis")
+    if g is None:
+        raise ValueError("scene has no ego_chassis geom")
+    g.size = [length / 2, width / 2, height / 2 - 0.1]
+    g.pos = [length / 2 - rear_overhang, 0.0, height / 2 + 0.1]

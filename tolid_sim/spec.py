@@ -1,0 +1,458 @@
+"""Typed, validated rig specs (LiDARs, cameras, mounts) loaded from YAML.
+
+Angles are radians in code; YAML gives them in degrees only in fields named ``*_deg``. Mount poses are
+in the ego frame (x forward, y left, z up, origin at the rear axle on the ground). A camera mount
+describes a forward-looking body frame (x = optical axis, y left, z up); the OpenCV optical frame is
+derived from it with :data:`tolid_sim.geometry.R_BODY_FROM_OPENCV`.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import numpy as np
+import yaml
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
+
+from . import geometry
+from .errors import SpecError, load_yaml_file
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+PositiveFloat = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+NonNegFloat = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+Probability = Annotated[float, Field(ge=0, le=1)]
+Vec3 = tuple[float, float, float]
+
+
+class Mount(_Strict):
+    """Pose of a sensor in the ego frame: ``translation`` (m) and one rotation.
+
+    The rotation is either ``rotation`` (quaternion w, x, y, z) or Euler angles (``rpy_deg`` or the
+    shorthands ``roll_deg``/``pitch_deg``/``yaw_deg``), composed as Rz(yaw)·Ry(pitch)·Rx(roll).
+    Positive pitch tilts the x axis down.
+    """
+
+    translation: Vec3
+    rpy_deg: Vec3 | None = None
+    roll_deg: float | None = None
+    pitch_deg: float | None = None
+    yaw_deg: float | None = None
+    rotation: tuple[float, float, float, float] | None = None
+
+    @model_validator(mode="after")
+    def _one_rotation(self) -> Mount:
+        shorthand = (self.roll_deg, self.pitch_deg, self.yaw_deg)
+        given = [self.rpy_deg is not None, any(a is not None for a in shorthand), self.rotation is not None]
+        if sum(given) > 1:
+            raise ValueError("give one of rpy_deg, roll_deg/pitch_deg/yaw_deg or rotation, not several")
+        if self.rotation is not None and not math.isclose(
+            float(np.linalg.norm(self.rotation)), 1, abs_tol=1e-3
+        ):
+            raise ValueError("rotation must be a unit quaternion (w, x, y, z)")
+        return self
+
+    def matrix(self) -> np.ndarray:
+        """(3, 3) rotation of the mount frame in the ego frame."""
+        if self.rotation is not None:
+            q = np.asarray(self.rotation, dtype=np.float64)
+            return geometry.quat_to_matrix(q / np.linalg.norm(q))
+        if self.rpy_deg is not None:
+            r, p, y = np.deg2rad(self.rpy_deg)
+        else:
+            r, p, y = (math.radians(a or 0.0) for a in (self.roll_deg, self.pitch_deg, self.yaw_deg))
+        return geometry.rpy_to_matrix(r, p, y)
+
+    def T_ego_from_mount(self) -> np.ndarray:
+        """(4, 4) transform from the mount frame to the ego frame."""
+        return geometry.make_transform(self.matrix(), self.translation)
+
+
+class UniformBeams(_Strict):
+    """Elevations spread evenly from ``min`` to ``max`` degrees (inclusive), ``count`` channels."""
+
+    min: float = Field(ge=-90, le=90)
+    max: float = Field(ge=-90, le=90)
+    count: int = Field(ge=1, le=4096)
+
+    @model_validator(mode="after")
+    def _ordered(self) -> UniformBeams:
+        if self.count > 1 and not self.min < self.max:
+            raise ValueError(f"min ({self.min}) must be below max ({self.max})")
+        return self
+
+
+class Beams(_Strict):
+    """The channel table. ``elevation_deg`` is an explicit list (in channel/ring order) or uniform."""
+
+    elevation_deg: list[Annotated[float, Field(ge=-90, le=90)]] | UniformBeams
+    azimuth_offset_deg: list[float] | None = None
+    time_offset_us: list[NonNegFloat] | None = None
+
+    @field_validator("elevation_deg")
+    @classmethod
+    def _distinct(cls, v: list[float] | UniformBeams) -> list[float] | UniformBeams:
+        if isinstance(v, list):
+            if not v:
+                raise ValueError("the beam list is empty; give at least one elevation angle")
+            rounded = np.round(np.asarray(v, dtype=np.float64), 6)
+            if len(np.unique(rounded)) != len(rounded):
+                dup = sorted({float(a) for a in rounded if (rounded == a).sum() > 1})
+                raise ValueError(f"duplicated elevation angles {dup}; every channel needs its own angle")
+        return v
+
+    @model_validator(mode="after")
+    def _per_channel_lengths(self) -> Beams:
+        n = self.count
+        for name in ("azimuth_offset_deg", "time_offset_us"):
+            values = getattr(self, name)
+            if values is not None and len(values) != n:
+                raise ValueError(f"{name} has {len(values)} entries but there are {n} channels")
+        return self
+
+    @property
+    def count(self) -> int:
+        e = self.elevation_deg
+        return e.count if isinstance(e, UniformBeams) else len(e)
+
+    def elevations(self) -> np.ndarray:
+        """(n_channels,) elevation angles in radians, in ring order."""
+        e = self.elevation_deg
+        if isinstance(e, UniformBeams):
+            deg = np.linspace(e.min, e.max, e.count) if e.count > 1 else np.array([e.min])
+        else:
+            deg = np.asarray(e, dtype=np.float64)
+        return np.deg2rad(deg)
+
+    def azimuth_offsets(self) -> np.ndarray:
+        """(n_channels,) per-channel azimuth offsets in radians (zeros when not given)."""
+        if self.azimuth_offset_deg is None:
+            return np.zeros(self.count)
+        return np.deg2rad(np.asarray(self.azimuth_offset_deg, dtype=np.float64))
+
+    def time_offsets(self) -> np.ndarray:
+        """(n_channels,) per-channel firing-time offsets within a column, in seconds."""
+        if self.time_offset_us is None:
+            return np.zeros(self.count)
+        return np.asarray(self.time_offset_us, dtype=np.float64) * 1e-6
+
+
+class Azimuth(_Strict):
+    """Horizontal pattern: a 360° spin or a forward field of view, by column count or resolution.
+
+    Columns are fired in order of increasing time; a spin turns clockwise seen from above (as Velodyne
+    and Hesai sensors do), a forward sensor scans from left (+fov/2) to right.
+    """
+
+    fov_deg: float = Field(default=360.0, gt=0, le=360)
+    center_deg: float = 0.0
+    columns: int | None = Field(default=None, ge=1)
+    resolution_deg: PositiveFloat | None = None
+
+    @model_validator(mode="after")
+    def _one_density(self) -> Azimuth:
+        if (self.columns is None) == (self.resolution_deg is None):
+            raise ValueError("give exactly one of columns or resolution_deg")
+        if self.resolution_deg is not None and self.resolution_deg > self.fov_deg:
+            raise ValueError(f"resolution_deg {self.resolution_deg} exceeds fov_deg {self.fov_deg}")
+        return self
+
+    @property
+    def spin(self) -> bool:
+        return self.fov_deg >= 360.0
+
+    @property
+    def n_columns(self) -> int:
+        if self.columns is not None:
+            return self.columns
+        assert self.resolution_deg is not None
+        return max(1, round(self.fov_deg / self.resolution_deg))
+
+    def angles(self) -> np.ndarray:
+        """(n_columns,) azimuth of each column in the sensor frame, radians, in firing order."""
+        n = self.n_columns
+        fov, center = math.radians(self.fov_deg), math.radians(self.center_deg)
+        if self.spin:  # clockwise from +x: azimuth decreasing with time
+            return center - np.arange(n) * (2 * math.pi / n)
+        step = fov / n
+        return center + fov / 2 - (np.arange(n) + 0.5) * step
+
+
+class RangeLimits(_Strict):
+    min: NonNegFloat = 0.5
+    max: PositiveFloat = 100.0
+
+    @model_validator(mode="after")
+    def _ordered(self) -> RangeLimits:
+        if self.min >= self.max:
+            raise ValueError(f"min ({self.min} m) must be below max ({self.max} m)")
+        return self
+
+
+class Noise(_Strict):
+    """Gaussian range noise along the ray, standard deviation in metres (0 = off)."""
+
+    range_std_m: NonNegFloat = 0.0
+
+
+class Divergence(_Strict):
+    """Beam divergence (full angles, mrad) sampled with ``subrays`` rays; the nearest return wins."""
+
+    horizontal_mrad: NonNegFloat = 3.0
+    vertical_mrad: NonNegFloat = 1.5
+    subrays: int = Field(default=1, ge=1, le=16)
+
+
+class Drop(_Strict):
+    """Ray drop. ``none``; ``carla`` (CARLA ray_cast semantics); ``physical`` (return probability from
+    a received-power SNR ∝ reflectivity·cos(incidence)/range², logistic around ``snr_threshold``)."""
+
+    model: Literal["none", "carla", "physical"] = "none"
+    general_rate: Probability = 0.0
+    intensity_limit: Probability = 0.8
+    zero_intensity: Probability = 0.4
+    snr_threshold: PositiveFloat = 1e-4
+    softness: PositiveFloat = 0.5
+
+
+class Intensity(_Strict):
+    """Return intensity. ``carla``: exp(−a·d). ``physical``: reflectivity·|cos θ|·exp(−2a·d) (θ the
+    incidence angle). Values are scaled to [0, ``scale``] (255 for nuScenes, 1 for KITTI remission)."""
+
+    model: Literal["carla", "physical"] = "physical"
+    atmosphere_attenuation: NonNegFloat = 0.004
+    scale: PositiveFloat = 255.0
+
+
+class LidarSpec(_Strict):
+    name: str = Field(min_length=1, pattern=r"^[A-Za-z0-9_\-]+$")
+    mount: Mount
+    beams: Beams
+    azimuth: Azimuth
+    rate_hz: PositiveFloat = 10.0
+    range_m: RangeLimits = RangeLimits()
+    noise: Noise = Noise()
+    divergence: Divergence | None = None
+    drop: Drop = Drop()
+    intensity: Intensity = Intensity()
+    rolling: bool = True
+    motion_compensate: bool = True
+
+    @property
+    def n_channels(self) -> int:
+        return self.beams.count
+
+    @property
+    def rays_per_sweep(self) -> int:
+        return self.n_channels * self.azimuth.n_columns
+
+    @property
+    def vertical_fov_deg(self) -> tuple[float, float]:
+        e = np.rad2deg(self.beams.elevations())
+        return float(e.min()), float(e.max())
+
+    def T_ego_from_lidar(self) -> np.ndarray:
+        return self.mount.T_ego_from_mount()
+
+
+class PinholeIntrinsics(_Strict):
+    fx: PositiveFloat
+    fy: PositiveFloat
+    cx: float
+    cy: float
+
+
+class FovIntrinsics(_Strict):
+    """Intrinsics from a horizontal FOV: fx = fy = (W/2) / tan(hfov/2), principal point at the centre
+    unless given."""
+
+    hfov_deg: float = Field(gt=0)
+    cx: float | None = None
+    cy: float | None = None
+
+
+class CameraSpec(_Strict):
+    name: str = Field(min_length=1, pattern=r"^[A-Za-z0-9_\-]+$")
+    size: tuple[Annotated[int, Field(gt=0, le=16384)], Annotated[int, Field(gt=0, le=16384)]]
+    intrinsics: PinholeIntrinsics | FovIntrinsics
+    mount: Mount
+    rate_hz: PositiveFloat = 12.0
+    near_m: PositiveFloat = 0.1
+    far_m: PositiveFloat = 400.0
+
+    @model_validator(mode="after")
+    def _valid_camera(self) -> CameraSpec:
+        W, H = self.size
+        fx, fy, cx, cy = self.pinhole()
+        if not (-0.5 <= cx < W - 0.5 and -0.5 <= cy < H - 0.5):
+            raise ValueError(f"principal point ({cx:g}, {cy:g}) lies outside the {W}x{H} image")
+        hfov = math.degrees(geometry.horizontal_fov(fx, cx, W))
+        vfov = math.degrees(geometry.vertical_fov(fy, cy, H))
+        if hfov > 179.0 or vfov > 179.0:
+            raise ValueError(
+                f"field of view {hfov:.1f}° x {vfov:.1f}° exceeds 179°; a pinhole camera cannot see that "
+                "wide — raise fx/fy or use several cameras"
+            )
+        if self.near_m >= self.far_m:
+            raise ValueError(f"near_m ({self.near_m}) must be below far_m ({self.far_m})")
+        return self
+
+    def pinhole(self) -> tuple[float, float, float, float]:
+        """(fx, fy, cx, cy) in pixels."""
+        i = self.intrinsics
+        if isinstance(i, PinholeIntrinsics):
+            return i.fx, i.fy, i.cx, i.cy
+        W, H = self.size
+        if i.hfov_deg >= 180:
+            raise ValueError(f"hfov_deg {i.hfov_deg} must be below 180")
+        f = (W / 2) / math.tan(math.radians(i.hfov_deg) / 2)
+        cx = (W - 1) / 2 if i.cx is None else i.cx
+        cy = (H - 1) / 2 if i.cy is None else i.cy
+        return f, f, cx, cy
+
+    def K(self) -> np.ndarray:
+        return geometry.intrinsic_matrix(*self.pinhole())
+
+    @property
+    def hfov_deg(self) -> float:
+        fx, _, cx, _ = self.pinhole()
+        return math.degrees(geometry.horizontal_fov(fx, cx, self.size[0]))
+
+    def T_ego_from_cam(self) -> np.ndarray:
+        """(4, 4) ego <- OpenCV optical frame."""
+        R = self.mount.matrix() @ geometry.R_BODY_FROM_OPENCV
+        return geometry.make_transform(R, self.mount.translation)
+
+
+class RenderSettings(_Strict):
+    shadows: bool = True
+    quality: Literal["low", "medium", "high"] = "medium"
+    jpeg_quality: int = Field(default=90, ge=1, le=100)
+
+
+class EgoBody(_Strict):
+    """The ego vehicle's box (m): its hits are excluded from LiDAR returns."""
+
+    length: PositiveFloat = 4.6
+    width: PositiveFloat = 1.9
+    height: PositiveFloat = 1.6
+    rear_overhang: NonNegFloat = 1.0
+
+
+class RigSpec(_Strict):
+    """A sensor rig: one or more LiDARs and any number of cameras on the ego vehicle."""
+
+    name: str = Field(min_length=1, pattern=r"^[A-Za-z0-9_\-]+$")
+    description: str = ""
+    lidars: list[LidarSpec] = Field(min_length=1)
+    cameras: list[CameraSpec] = []
+    render: RenderSettings = RenderSettings()
+    ego: EgoBody = EgoBody()
+
+    @model_validator(mode="before")
+    @classmethod
+    def _single_lidar(cls, data: Any) -> Any:
+        if isinstance(data, dict) and "lidar" in data:
+            if "lidars" in data:
+                raise ValueError("give either lidar (one) or lidars (a list), not both")
+            data = dict(data)
+            data["lidars"] = [data.pop("lidar")]
+        return data
+
+    @model_validator(mode="after")
+    def _unique_names(self) -> RigSpec:
+        names = [s.name for s in self.lidars] + [c.name for c in self.cameras]
+        dup = sorted({n for n in names if names.count(n) > 1})
+        if dup:
+            raise ValueError(f"sensor names must be unique; repeated: {', '.join(dup)}")
+        return self
+
+    @property
+    def lidar(self) -> LidarSpec:
+        """The first (main) LiDAR."""
+        return self.lidars[0]
+
+    def camera(self, name: str) -> CameraSpec:
+        for c in self.cameras:
+            if c.name == name:
+                return c
+        raise KeyError(f"rig {self.name!r} has no camera {name!r}")
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain dict that :func:`load_rig_dict` turns back into an equal spec."""
+        return self.model_dump(mode="json", exclude_none=True)
+
+    def digest(self) -> str:
+        """sha256 of the canonical JSON of the spec (manifest pairing and resume checks)."""
+        canon = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(canon.encode()).hexdigest()
+
+
+def _loc(loc: tuple[int | str, ...]) -> str:
+    out = ""
+    for part in loc:
+        if isinstance(part, int):
+            out += f"[{part}]"
+        elif part in ("PinholeIntrinsics", "FovIntrinsics", "UniformBeams") or part.startswith(
+            ("list[", "function-")
+        ):
+            continue  # union member names are noise to a user
+        else:
+            out += ("." if out else "") + part
+    return out or "(top level)"
+
+
+def format_validation_error(err: ValidationError, source: str) -> str:
+    """One line: ``source: field.path: what is wrong`` for the most specific error."""
+    errors = err.errors(include_url=False)
+    # Union branches each report; prefer the error with the deepest location not about a wrong type
+    # of a different branch.
+    best = max(
+        errors, key=lambda e: (e["type"] not in ("model_type", "list_type", "dict_type"), len(e["loc"]))
+    )
+    msg = best["msg"].removeprefix("Value error, ")
+    if best["type"] == "extra_forbidden":
+        msg = "unknown key (check its spelling; see sensors/*.yaml for the accepted fields)"
+    elif best["type"] == "missing":
+        msg = "missing required field"
+    more = f" (+{len(errors) - 1} more)" if len(errors) > 1 else ""
+    return f"{source}: {_loc(best['loc'])}: {msg}{more}"
+
+
+def load_rig_dict(data: Any, source: str = "<spec>") -> RigSpec:
+    """Validate a parsed YAML mapping; :class:`SpecError` with a one-line message on any problem."""
+    if not isinstance(data, dict):
+        raise SpecError(
+            f"{source}: expected a mapping with keys name, lidar(s), cameras; got {type(data).__name__}"
+        )
+    try:
+        return RigSpec.model_validate(data)
+    except ValidationError as err:
+        raise SpecError(format_validation_error(err, source)) from None
+
+
+def load_rig(path_or_preset: str | Path) -> RigSpec:
+    """Load a rig from a YAML path or a preset name (see :func:`tolid_sim.presets.resolve`)."""
+    from .presets import resolve
+
+    path = resolve("sensors", path_or_preset)
+    return load_rig_dict(load_yaml_file(path), str(path))
+
+
+def dump_rig(spec: RigSpec, path: str | Path) -> None:
+    """Write ``spec`` as YAML (round-trips through :func:`load_rig`)."""
+    Path(path).write_text(yaml.safe_dump(spec.to_dict(), sort_keys=False))
