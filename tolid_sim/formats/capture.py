@@ -1,0 +1,117 @@
+"""What the generator hands to a corpus writer, and what a corpus reader gives back.
+
+Writers take :class:`FrameCapture` (one LiDAR sweep per LiDAR, the camera images taken with it, and
+the road users' 3D boxes); readers give :class:`LidarFrame` and :class:`CameraView` records, the same
+for synthetic and real corpora. Poses: ``T_world_from_ego`` at the record's own timestamp,
+``T_ego_from_sensor`` the calibration (camera frames in the OpenCV convention).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..geometry import invert_transform
+
+
+@dataclass
+class LidarCapture:
+    """One sweep: points in the sensor frame at ``timestamp`` (the sweep end), labels as sim class ids."""
+
+    channel: str
+    points: np.ndarray  # (N, 3) float32, metres
+    intensity: np.ndarray  # (N,) float32
+    ring: np.ndarray  # (N,) uint16
+    time: np.ndarray  # (N,) float64 seconds from the sweep start
+    sim_class: np.ndarray  # (N,) int16
+    instance: np.ndarray  # (N,) int32
+    timestamp: float  # seconds, sweep end
+    T_world_from_ego: np.ndarray  # (4, 4) at timestamp
+    T_ego_from_sensor: np.ndarray  # (4, 4)
+
+
+@dataclass
+class CameraCapture:
+    """One image with its ground truth; ``depth`` is z-depth in metres (0 = no surface)."""
+
+    channel: str
+    rgb: np.ndarray  # (H, W, 3) uint8
+    depth: np.ndarray  # (H, W) float32
+    sim_class: np.ndarray  # (H, W) int16
+    instance: np.ndarray  # (H, W) int32
+    K: np.ndarray  # (3, 3)
+    timestamp: float
+    T_world_from_ego: np.ndarray  # (4, 4) at timestamp
+    T_ego_from_sensor: np.ndarray  # (4, 4) OpenCV optical frame
+
+
+@dataclass
+class Box:
+    """A road user's 3D box in the world frame at the keyframe's LiDAR timestamp."""
+
+    instance: int
+    sim_class: int
+    center: np.ndarray  # (3,)
+    size: np.ndarray  # (3,) length, width, height
+    rotation: np.ndarray  # (4,) w, x, y, z
+    velocity: np.ndarray  # (3,)
+    parked: bool = False
+
+
+@dataclass
+class FrameCapture:
+    """Everything captured at one LiDAR frame of one scene."""
+
+    scene_index: int
+    scene_name: str
+    frame_index: int
+    is_keyframe: bool
+    lidars: list[LidarCapture]
+    cameras: list[CameraCapture] = field(default_factory=list)
+    boxes: list[Box] = field(default_factory=list)
+
+
+@dataclass
+class CameraView:
+    """A calibrated camera image of a corpus sample (reader side)."""
+
+    channel: str
+    image_path: Path
+    size: tuple[int, int]  # (W, H)
+    K: np.ndarray  # (3, 3)
+    T_ego_from_cam: np.ndarray  # (4, 4) OpenCV optical frame
+    T_world_from_ego: np.ndarray  # (4, 4) at the image timestamp
+    timestamp: float
+
+    def T_cam_from_lidar(self, lidar: LidarFrame) -> np.ndarray:
+        """(4, 4) mapping the sweep's points into this camera, through both ego poses."""
+        T_world_from_cam = self.T_world_from_ego @ self.T_ego_from_cam
+        T_world_from_lidar = lidar.T_world_from_ego @ lidar.T_ego_from_lidar
+        return invert_transform(T_world_from_cam) @ T_world_from_lidar
+
+
+@dataclass
+class LidarFrame:
+    """A LiDAR sweep of a corpus sample (reader side); ``labels`` are raw dataset labels or None."""
+
+    channel: str
+    points: np.ndarray  # (N, 3) float32 in the LiDAR frame
+    intensity: np.ndarray  # (N,) float32
+    ring: np.ndarray | None  # (N,) int
+    labels: np.ndarray | None  # (N,) raw labels of the corpus' label space
+    T_ego_from_lidar: np.ndarray
+    T_world_from_ego: np.ndarray
+    timestamp: float
+    path: Path | None = None
+
+
+@dataclass
+class Sample:
+    """A keyframe: its LiDAR sweep and the camera views taken with it."""
+
+    token: str
+    scene: str
+    lidar: LidarFrame
+    cameras: list[CameraView]

@@ -1,0 +1,67 @@
+"""Atomic file writes, deterministic tokens and canonical JSON shared by the corpus writers."""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from PIL import Image
+
+
+def token(*parts: object) -> str:
+    """32-hex nuScenes-style token, a pure function of ``parts`` (so shards and resumes agree)."""
+    return hashlib.md5(":".join(str(p) for p in parts).encode()).hexdigest()
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` via a temporary name and a rename: readers never see a partial file."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    with open(tmp, "wb") as f:
+        f.write(data)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def canonical_json(obj: Any) -> bytes:
+    """JSON with sorted keys and fixed indentation: identical inputs give identical bytes."""
+    return (json.dumps(obj, indent=1, sort_keys=True, allow_nan=False) + "\n").encode()
+
+
+def atomic_write_json(path: Path, obj: Any) -> None:
+    atomic_write_bytes(path, canonical_json(obj))
+
+
+def png_bytes(image: np.ndarray) -> bytes:
+    """Lossless PNG of a (H, W) uint8/uint16 or (H, W, 3) uint8 array (no timestamps: deterministic)."""
+    buf = io.BytesIO()
+    Image.fromarray(image).save(buf, format="PNG", compress_level=3)
+    return buf.getvalue()
+
+
+def jpeg_bytes(rgb: np.ndarray, quality: int) -> bytes:
+    buf = io.BytesIO()
+    Image.fromarray(rgb).save(buf, format="JPEG", quality=int(quality))
+    return buf.getvalue()
+
+
+def depth_png(depth_m: np.ndarray) -> np.ndarray:
+    """(H, W) uint16 depth as in the KITTI depth benchmark: metres × 256, 0 = no surface."""
+    d = np.where(np.isfinite(depth_m) & (depth_m > 0), depth_m, 0.0)
+    return np.clip(np.rint(d * 256.0), 0, 65535).astype(np.uint16)
+
+
+def read_depth_png(path: Path) -> np.ndarray:
+    """Inverse of :func:`depth_png`: (H, W) float32 metres, 0 = no surface."""
+    return np.asarray(Image.open(path), dtype=np.float32) / 256.0
+
+
+def round_floats(values: np.ndarray, digits: int = 9) -> list[float]:
+    """Floats for JSON tables, rounded so the text is stable across platforms."""
+    return [round(float(v), digits) for v in np.asarray(values, dtype=np.float64).ravel()]

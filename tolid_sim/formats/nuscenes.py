@@ -1,0 +1,605 @@
+"""nuScenes layout: writer for generated corpora and the reader used for sim and real nuScenes alike.
+
+Layout under the corpus root::
+
+    v1.0-sim/*.json                          the 14 tables (lidarseg included)
+    samples/<CH>/<log>__<CH>__<us>.pcd.bin   keyframe sweeps, float32 × 5 (x, y, z, intensity, ring)
+    samples/<CH>/<log>__<CH>__<us>.jpg       keyframe images
+    sweeps/<CH>/...                          the same for non-keyframes
+    lidarseg/v1.0-sim/<sd token>_lidarseg.bin  uint8 nuScenes category index per point (keyframes)
+    sim/<CH>/<stem>_depth.png | _class.png | _instance.png | <stem>.npz   ground truth the devkit ignores
+
+The writer is resumable: each frame's files are written atomically, then a fragment under ``.frames/``
+records it (the commit marker); :meth:`NuScenesWriter.finalize` assembles the tables from the fragments
+in a fixed order, so an interrupted and resumed run gives the same bytes as an uninterrupted one.
+"""
+
+from __future__ import annotations
+
+import json
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..classes import NUSCENES_CATEGORIES, SIM_CLASSES, sim_to_raw
+from ..errors import UserError
+from ..geometry import (
+    invert_transform,
+    pose_from_transform,
+    project_points,
+    quat_to_matrix,
+    transform_from_pose,
+)
+from . import io
+from .capture import Box, CameraView, FrameCapture, LidarFrame, Sample
+
+VERSION = "v1.0-sim"
+TABLES = (
+    "attribute",
+    "calibrated_sensor",
+    "category",
+    "ego_pose",
+    "instance",
+    "log",
+    "map",
+    "sample",
+    "sample_annotation",
+    "sample_data",
+    "scene",
+    "sensor",
+    "visibility",
+    "lidarseg",
+)
+TIME_BASE_US = 1_600_000_000_000_000
+SCENE_SPACING_US = 10_000_000_000
+ATTRIBUTES = (
+    ("vehicle.moving", "Vehicle is moving."),
+    ("vehicle.stopped", "Vehicle, with a driver/rider in/on it, is currently stationary."),
+    (
+        "vehicle.parked",
+        "Vehicle is stationary (usually for longer duration) with no immediate intent to move.",
+    ),
+    ("cycle.with_rider", "There is a rider on the bicycle or motorcycle."),
+    ("cycle.without_rider", "There is NO rider on the bicycle or motorcycle."),
+    ("pedestrian.sitting_lying_down", "The human is sitting or lying down."),
+    ("pedestrian.standing", "The human is standing."),
+    ("pedestrian.moving", "The human is moving."),
+)
+VISIBILITY = (("1", "v0-40"), ("2", "v40-60"), ("3", "v60-80"), ("4", "v80-100"))
+_SIM_TO_NUSCENES = sim_to_raw("nuscenes").astype(np.uint8)
+
+
+def timestamp_us(scene_index: int, t: float) -> int:
+    """Integer microseconds of scene time ``t``; scenes are spaced so their clocks never overlap."""
+    return TIME_BASE_US + scene_index * SCENE_SPACING_US + int(round(t * 1e6))
+
+
+def _pose_record(tok: str, T: np.ndarray, ts: int) -> dict[str, Any]:
+    t, q = pose_from_transform(T)
+    return {"token": tok, "timestamp": ts, "translation": io.round_floats(t), "rotation": io.round_floats(q)}
+
+
+def _attribute(box: Box) -> str:
+    name = SIM_CLASSES[box.sim_class].name
+    speed = float(np.linalg.norm(box.velocity))
+    if name in ("pedestrian",):
+        return "pedestrian.moving" if speed > 0.2 else "pedestrian.standing"
+    if name in ("bicycle", "motorcycle"):
+        return "cycle.without_rider"
+    if name in ("cyclist", "motorcyclist"):
+        return "cycle.with_rider"
+    if box.parked:
+        return "vehicle.parked"
+    return "vehicle.moving" if speed > 0.2 else "vehicle.stopped"
+
+
+class NuScenesWriter:
+    """Writes one rig's corpus; ``corpus_key`` names the scenes (shared by rigs of the same run)."""
+
+    def __init__(
+        self, root: str | Path, rig_name: str, corpus_key: str, location: str, jpeg_quality: int = 90
+    ):
+        self.root = Path(root)
+        self.rig_name = rig_name
+        self.corpus_key = corpus_key
+        self.location = location
+        self.jpeg_quality = jpeg_quality
+        self.frames_dir = self.root / ".frames"
+
+    # -- per frame -------------------------------------------------------------------------------
+    def _fragment_path(self, scene_index: int, frame_index: int) -> Path:
+        return self.frames_dir / f"s{scene_index:05d}_f{frame_index:06d}.json"
+
+    def frame_done(self, scene_index: int, frame_index: int) -> bool:
+        return self._fragment_path(scene_index, frame_index).exists()
+
+    def log_name(self, scene_index: int) -> str:
+        return f"{self.location}-{self.rig_name}-s{scene_index:05d}"
+
+    def write_frame(self, frame: FrameCapture) -> None:
+        """Write every file of ``frame``, then its fragment (the frame counts only once that exists)."""
+        folder = "samples" if frame.is_keyframe else "sweeps"
+        log = self.log_name(frame.scene_index)
+        records: list[dict[str, Any]] = []
+        for lidar in frame.lidars:
+            ts = timestamp_us(frame.scene_index, lidar.timestamp)
+            stem = f"{log}__{lidar.channel}__{ts}"
+            rel = f"{folder}/{lidar.channel}/{stem}.pcd.bin"
+            cloud = np.empty((len(lidar.points), 5), dtype=np.float32)
+            cloud[:, :3] = lidar.points
+            cloud[:, 3] = lidar.intensity
+            cloud[:, 4] = lidar.ring
+            io.atomic_write_bytes(self.root / rel, cloud.tobytes())
+            io.atomic_write_bytes(
+                self.root / "sim" / lidar.channel / f"{stem}.npz",
+                _npz_bytes(
+                    instance=lidar.instance.astype(np.int32),
+                    time=lidar.time.astype(np.float64),
+                    sim_class=lidar.sim_class.astype(np.int16),
+                ),
+            )
+            sd = self._sd_token(frame, lidar.channel)
+            rec = {
+                "kind": "lidar",
+                "channel": lidar.channel,
+                "token": sd,
+                "timestamp": ts,
+                "filename": rel,
+                "fileformat": "pcd",
+                "width": 0,
+                "height": 0,
+                "is_key_frame": frame.is_keyframe,
+                "ego_pose": _pose_record(sd, lidar.T_world_from_ego, ts),
+                "T_ego_from_sensor": io.round_floats(lidar.T_ego_from_sensor),
+                "n_points": len(lidar.points),
+            }
+            if frame.is_keyframe:
+                seg = f"lidarseg/{VERSION}/{sd}_lidarseg.bin"
+                io.atomic_write_bytes(self.root / seg, _SIM_TO_NUSCENES[lidar.sim_class].tobytes())
+                rec["lidarseg"] = seg
+            records.append(rec)
+        for cam in frame.cameras:
+            ts = timestamp_us(frame.scene_index, cam.timestamp)
+            stem = f"{log}__{cam.channel}__{ts}"
+            rel = f"{folder}/{cam.channel}/{stem}.jpg"
+            io.atomic_write_bytes(self.root / rel, io.jpeg_bytes(cam.rgb, self.jpeg_quality))
+            sim_dir = self.root / "sim" / cam.channel
+            io.atomic_write_bytes(sim_dir / f"{stem}_depth.png", io.png_bytes(io.depth_png(cam.depth)))
+            cls = _SIM_TO_NUSCENES[np.clip(cam.sim_class, 0, len(SIM_CLASSES) - 1)].astype(np.uint16)
+            io.atomic_write_bytes(sim_dir / f"{stem}_class.png", io.png_bytes(cls))
+            inst = np.clip(cam.instance, 0, 65535).astype(np.uint16)
+            io.atomic_write_bytes(sim_dir / f"{stem}_instance.png", io.png_bytes(inst))
+            sd = self._sd_token(frame, cam.channel)
+            H, W = cam.rgb.shape[:2]
+            records.append(
+                {
+                    "kind": "camera",
+                    "channel": cam.channel,
+                    "token": sd,
+                    "timestamp": ts,
+                    "filename": rel,
+                    "fileformat": "jpg",
+                    "width": W,
+                    "height": H,
+                    "is_key_frame": frame.is_keyframe,
+                    "ego_pose": _pose_record(sd, cam.T_world_from_ego, ts),
+                    "T_ego_from_sensor": io.round_floats(cam.T_ego_from_sensor),
+                    "K": io.round_floats(cam.K),
+                }
+            )
+        annotations = []
+        if frame.is_keyframe and frame.lidars:
+            main = frame.lidars[0]
+            ts = timestamp_us(frame.scene_index, main.timestamp)
+            counts = np.bincount(main.instance[main.instance > 0], minlength=1)
+            for box in frame.boxes:
+                n_pts = int(counts[box.instance]) if box.instance < len(counts) else 0
+                annotations.append(
+                    {
+                        "instance": box.instance,
+                        "category": SIM_CLASSES[box.sim_class].nuscenes,
+                        "translation": io.round_floats(box.center),
+                        "size": io.round_floats([box.size[1], box.size[0], box.size[2]]),  # w, l, h
+                        "rotation": io.round_floats(box.rotation),
+                        "velocity": io.round_floats(box.velocity),
+                        "attribute": _attribute(box),
+                        "num_lidar_pts": n_pts,
+                        "visibility": _visibility(box, frame),
+                    }
+                )
+        fragment = {
+            "scene_index": frame.scene_index,
+            "scene_name": frame.scene_name,
+            "frame_index": frame.frame_index,
+            "is_key_frame": frame.is_keyframe,
+            "records": records,
+            "annotations": annotations,
+        }
+        io.atomic_write_json(self._fragment_path(frame.scene_index, frame.frame_index), fragment)
+
+    def _sd_token(self, frame: FrameCapture, channel: str) -> str:
+        return io.token(
+            "sample_data", self.corpus_key, self.rig_name, frame.scene_index, frame.frame_index, channel
+        )
+
+    def write_map(self, scene_index: int, png: bytes) -> None:
+        """Store the bird's-eye class raster of a scene as its map image (``maps/<scene>.png``)."""
+        io.atomic_write_bytes(self.root / "maps" / f"{self.log_name(scene_index)}.png", png)
+
+    # -- tables ----------------------------------------------------------------------------------
+    def finalize(self, description: str = "") -> dict[str, int]:
+        """Assemble the tables from every fragment; returns the row count of each table."""
+        fragments = [json.loads(p.read_text()) for p in sorted(self.frames_dir.glob("s*_f*.json"))]
+        tables = _assemble(fragments, self, description)
+        out = self.root / VERSION
+        for name in TABLES:
+            io.atomic_write_json(out / f"{name}.json", tables[name])
+        return {name: len(rows) for name, rows in tables.items()}
+
+
+def _npz_bytes(**arrays: np.ndarray) -> bytes:
+    import io as _io
+
+    buf = _io.BytesIO()
+    np.savez(buf, **arrays)  # uncompressed npz: no timestamps in the zip entries' payload
+    return buf.getvalue()
+
+
+def _visibility(box: Box, frame: FrameCapture) -> str:
+    """nuScenes visibility level from the box's visible share over all cameras (approx.).
+
+    The share is the instance's pixel count over the area of the projected box corners' bounding
+    rectangle (clipped to the image), summed over cameras.
+    """
+    l, w, h = box.size
+    corners = np.array([[x, y, z] for x in (-l / 2, l / 2) for y in (-w / 2, w / 2) for z in (-h / 2, h / 2)])
+    corners = corners @ quat_to_matrix(box.rotation).T + box.center
+    seen = area = 0.0
+    for cam in frame.cameras:
+        H, W = cam.depth.shape
+        T_cam_from_world = invert_transform(cam.T_world_from_ego @ cam.T_ego_from_sensor)
+        p = project_points(corners, cam.K, (W, H), T_cam_from_world)
+        if not (p.depth > 0.1).all():
+            continue
+        u0, v0 = np.clip(p.uv.min(axis=0), 0, [W, H])
+        u1, v1 = np.clip(p.uv.max(axis=0), 0, [W, H])
+        rect = max(0.0, (u1 - u0) * (v1 - v0))
+        if rect <= 0:
+            continue
+        area += rect * 0.75  # a box's silhouette fills about 3/4 of its bounding rectangle
+        seen += float((cam.instance == box.instance).sum())
+    share = seen / area if area > 0 else 0.0
+    return "4" if share >= 0.8 else "3" if share >= 0.6 else "2" if share >= 0.4 else "1"
+
+
+def _assemble(fragments: list[dict], writer: NuScenesWriter, description: str) -> dict[str, list[dict]]:
+    key, rig = writer.corpus_key, writer.rig_name
+    tables: dict[str, list[dict]] = {name: [] for name in TABLES}
+    tables["category"] = [
+        {"token": io.token("category", name), "name": name, "description": name, "index": idx}
+        for idx, name in NUSCENES_CATEGORIES
+    ]
+    cat_token = {row["name"]: row["token"] for row in tables["category"]}
+    tables["attribute"] = [
+        {"token": io.token("attribute", n), "name": n, "description": d} for n, d in ATTRIBUTES
+    ]
+    attr_token = {row["name"]: row["token"] for row in tables["attribute"]}
+    tables["visibility"] = [
+        {"token": t, "level": lvl, "description": f"visibility of whole object {lvl}"}
+        for t, lvl in VISIBILITY
+    ]
+
+    by_scene: dict[int, list[dict]] = defaultdict(list)
+    for frag in fragments:
+        by_scene[frag["scene_index"]].append(frag)
+    sensors: dict[str, str] = {}
+    log_tokens = []
+    for scene_index in sorted(by_scene):
+        frags = sorted(by_scene[scene_index], key=lambda f: f["frame_index"])
+        scene_token = io.token("scene", key, scene_index)
+        log_token = io.token("log", key, rig, scene_index)
+        log_tokens.append(log_token)
+        tables["log"].append(
+            {
+                "token": log_token,
+                "logfile": writer.log_name(scene_index),
+                "vehicle": rig,
+                "date_captured": "2026-01-01",
+                "location": writer.location,
+            }
+        )
+        keyframes = [f for f in frags if f["is_key_frame"]]
+        sample_tokens = [io.token("sample", key, scene_index, f["frame_index"]) for f in keyframes]
+        sample_ts = []
+        for i, (f, tok) in enumerate(zip(keyframes, sample_tokens, strict=True)):
+            ts = min(r["timestamp"] for r in f["records"] if r["kind"] == "lidar")
+            sample_ts.append(ts)
+            tables["sample"].append(
+                {
+                    "token": tok,
+                    "timestamp": ts,
+                    "scene_token": scene_token,
+                    "prev": sample_tokens[i - 1] if i > 0 else "",
+                    "next": sample_tokens[i + 1] if i + 1 < len(sample_tokens) else "",
+                }
+            )
+        tables["scene"].append(
+            {
+                "token": scene_token,
+                "log_token": log_token,
+                "nbr_samples": len(sample_tokens),
+                "first_sample_token": sample_tokens[0] if sample_tokens else "",
+                "last_sample_token": sample_tokens[-1] if sample_tokens else "",
+                "name": frags[0]["scene_name"],
+                "description": description,
+            }
+        )
+        kf_index = {f["frame_index"]: i for i, f in enumerate(keyframes)}
+        kf_frames = [f["frame_index"] for f in keyframes]
+        chains: dict[str, list[dict]] = defaultdict(list)
+        for f in frags:
+            # a sweep belongs to the next keyframe (as in nuScenes), the last one at the end of a scene
+            later = [k for k in kf_frames if k >= f["frame_index"]]
+            owner = later[0] if later else (kf_frames[-1] if kf_frames else None)
+            sample_token = sample_tokens[kf_index[owner]] if owner is not None else ""
+            for r in f["records"]:
+                ch = r["channel"]
+                if ch not in sensors:
+                    sensors[ch] = r["kind"]
+                cs_token = io.token("calibrated_sensor", key, rig, scene_index, ch)
+                chains[ch].append(
+                    {
+                        "token": r["token"],
+                        "sample_token": sample_token,
+                        "ego_pose_token": r["ego_pose"]["token"],
+                        "calibrated_sensor_token": cs_token,
+                        "timestamp": r["timestamp"],
+                        "fileformat": r["fileformat"],
+                        "is_key_frame": r["is_key_frame"],
+                        "height": r["height"],
+                        "width": r["width"],
+                        "filename": r["filename"],
+                    }
+                )
+                tables["ego_pose"].append(r["ego_pose"])
+                if "lidarseg" in r:
+                    tables["lidarseg"].append(
+                        {"token": r["token"], "sample_data_token": r["token"], "filename": r["lidarseg"]}
+                    )
+                if len(chains[ch]) == 1:
+                    T = np.asarray(r["T_ego_from_sensor"]).reshape(4, 4)
+                    t, q = pose_from_transform(T)
+                    K = np.asarray(r["K"]).reshape(3, 3).tolist() if "K" in r else []
+                    tables["calibrated_sensor"].append(
+                        {
+                            "token": cs_token,
+                            "sensor_token": io.token("sensor", rig, ch),
+                            "translation": io.round_floats(t),
+                            "rotation": io.round_floats(q),
+                            "camera_intrinsic": K,
+                        }
+                    )
+        for ch in sorted(chains):
+            rows = sorted(chains[ch], key=lambda r: r["timestamp"])
+            for i, row in enumerate(rows):
+                row["prev"] = rows[i - 1]["token"] if i > 0 else ""
+                row["next"] = rows[i + 1]["token"] if i + 1 < len(rows) else ""
+            tables["sample_data"].extend(rows)
+        # annotations: one instance per road user, chained over keyframes
+        per_instance: dict[int, list[dict]] = defaultdict(list)
+        for f, tok in zip(keyframes, sample_tokens, strict=True):
+            for a in f["annotations"]:
+                ann_token = io.token("sample_annotation", key, scene_index, f["frame_index"], a["instance"])
+                per_instance[a["instance"]].append(
+                    {
+                        "token": ann_token,
+                        "sample_token": tok,
+                        "instance_token": io.token("instance", key, scene_index, a["instance"]),
+                        "visibility_token": a["visibility"],
+                        "attribute_tokens": [attr_token[a["attribute"]]],
+                        "translation": a["translation"],
+                        "size": a["size"],
+                        "rotation": a["rotation"],
+                        "num_lidar_pts": a["num_lidar_pts"],
+                        "num_radar_pts": 0,
+                        "category": a["category"],
+                    }
+                )
+        for inst in sorted(per_instance):
+            anns = per_instance[inst]
+            for i, ann in enumerate(anns):
+                ann["prev"] = anns[i - 1]["token"] if i > 0 else ""
+                ann["next"] = anns[i + 1]["token"] if i + 1 < len(anns) else ""
+            category = anns[0].pop("category")
+            for ann in anns[1:]:
+                ann.pop("category")
+            tables["instance"].append(
+                {
+                    "token": anns[0]["instance_token"],
+                    "category_token": cat_token[category],
+                    "nbr_annotations": len(anns),
+                    "first_annotation_token": anns[0]["token"],
+                    "last_annotation_token": anns[-1]["token"],
+                }
+            )
+            tables["sample_annotation"].extend(anns)
+    tables["sensor"] = [
+        {"token": io.token("sensor", rig, ch), "channel": ch, "modality": sensors[ch]}
+        for ch in sorted(sensors)
+    ]
+    tables["map"] = [
+        {
+            "token": io.token("map", key, rig),
+            "log_tokens": log_tokens,
+            "category": "semantic_prior",
+            "filename": "",
+        }
+    ]
+    return tables
+
+
+# ------------------------------------------------------------------------------------------------
+# Reader
+
+
+class NuScenesReader:
+    """Keyframe samples of a nuScenes-layout corpus (generated or the real dataset).
+
+    ``version`` defaults to the only ``v1.0-*`` folder under ``root``; ``scenes`` keeps only the named
+    scenes (e.g. an official split). Labels are nuScenes lidarseg category indices (label space
+    ``"nuscenes"``), or None where the corpus has no lidarseg.
+    """
+
+    label_space = "nuscenes"
+
+    def __init__(
+        self,
+        root: str | Path,
+        version: str | None = None,
+        scenes: list[str] | None = None,
+        lidar_channel: str | None = None,
+    ):
+        self.root = Path(root)
+        if not self.root.is_dir():
+            raise UserError(f"{self.root}: corpus folder not found")
+        if version is None:
+            found = sorted(p.name for p in self.root.glob("v1.0-*") if p.is_dir())
+            if len(found) != 1:
+                what = (
+                    "no v1.0-* table folder" if not found else f"several table folders {found}; pass version"
+                )
+                raise UserError(f"{self.root}: not a nuScenes corpus ({what})")
+            version = found[0]
+        self.version = version
+        tdir = self.root / version
+        t: dict[str, list[dict]] = {}
+        for name in ("sample", "sample_data", "calibrated_sensor", "sensor", "ego_pose", "scene", "category"):
+            t[name] = _load_table(tdir / f"{name}.json")
+        seg_path = tdir / "lidarseg.json"
+        t["lidarseg"] = _load_table(seg_path) if seg_path.exists() else []
+        self.tables = t
+        sensor = {r["token"]: r for r in t["sensor"]}
+        self._calib = {r["token"]: r for r in t["calibrated_sensor"]}
+        self._ego = {r["token"]: r for r in t["ego_pose"]}
+        self._seg = {r["sample_data_token"]: r["filename"] for r in t["lidarseg"]}
+        scene_name = {r["token"]: r["name"] for r in t["scene"]}
+        keep = None if scenes is None else set(scenes)
+        self._channel = {}
+        self._modality = {}
+        for cs in t["calibrated_sensor"]:
+            s = sensor[cs["sensor_token"]]
+            self._channel[cs["token"]], self._modality[cs["token"]] = s["channel"], s["modality"]
+        lidar_channels = sorted({s["channel"] for s in t["sensor"] if s["modality"] == "lidar"})
+        if not lidar_channels:
+            raise UserError(f"{self.root}: corpus has no lidar sensor")
+        self.lidar_channel = lidar_channel or (
+            "LIDAR_TOP" if "LIDAR_TOP" in lidar_channels else lidar_channels[0]
+        )
+        self.camera_channels = sorted({s["channel"] for s in t["sensor"] if s["modality"] == "camera"})
+        by_sample: dict[str, list[dict]] = defaultdict(list)
+        for sd in t["sample_data"]:
+            if sd["is_key_frame"]:
+                by_sample[sd["sample_token"]].append(sd)
+        samples = [s for s in t["sample"] if keep is None or scene_name[s["scene_token"]] in keep]
+        samples.sort(key=lambda s: (scene_name[s["scene_token"]], s["timestamp"]))
+        self._samples = [(s, scene_name[s["scene_token"]], by_sample[s["token"]]) for s in samples]
+        self.has_labels = bool(self._seg)
+
+    def __len__(self) -> int:
+        return len(self._samples)
+
+    @property
+    def scene_names(self) -> list[str]:
+        return sorted({name for _, name, _ in self._samples})
+
+    def _poses(self, sd: dict) -> tuple[np.ndarray, np.ndarray]:
+        cs = self._calib[sd["calibrated_sensor_token"]]
+        ego = self._ego[sd["ego_pose_token"]]
+        return (
+            transform_from_pose(cs["translation"], cs["rotation"]),
+            transform_from_pose(ego["translation"], ego["rotation"]),
+        )
+
+    def sample(self, index: int, load_points: bool = True) -> Sample:
+        s, scene, sds = self._samples[index]
+        lidar_sd = [sd for sd in sds if self._channel[sd["calibrated_sensor_token"]] == self.lidar_channel]
+        if not lidar_sd:
+            raise UserError(f"{self.root}: sample {s['token']} has no {self.lidar_channel} keyframe")
+        lidar = self.lidar_frame(lidar_sd[0], load_points)
+        cams = []
+        for sd in sds:
+            cs_token = sd["calibrated_sensor_token"]
+            if self._modality[cs_token] != "camera":
+                continue
+            T_ego_from_cam, T_world_from_ego = self._poses(sd)
+            cams.append(
+                CameraView(
+                    channel=self._channel[cs_token],
+                    image_path=self.root / sd["filename"],
+                    size=(int(sd["width"]), int(sd["height"])),
+                    K=np.asarray(self._calib[cs_token]["camera_intrinsic"], dtype=np.float64),
+                    T_ego_from_cam=T_ego_from_cam,
+                    T_world_from_ego=T_world_from_ego,
+                    timestamp=sd["timestamp"] * 1e-6,
+                )
+            )
+        cams.sort(key=lambda c: c.channel)
+        return Sample(token=s["token"], scene=scene, lidar=lidar, cameras=cams)
+
+    def lidar_frame(self, sd: dict, load_points: bool = True) -> LidarFrame:
+        T_ego_from_lidar, T_world_from_ego = self._poses(sd)
+        path = self.root / sd["filename"]
+        points = intensity = ring = labels = None
+        if load_points:
+            cloud = read_pcd_bin(path)
+            points, intensity, ring = cloud[:, :3], cloud[:, 3], cloud[:, 4].astype(np.int64)
+            seg = self._seg.get(sd["token"])
+            if seg is not None:
+                labels = np.fromfile(self.root / seg, dtype=np.uint8)
+                if len(labels) != len(points):
+                    raise UserError(
+                        f"{self.root / seg}: {len(labels)} labels for {len(points)} points in {path.name}"
+                    )
+        return LidarFrame(
+            channel=self._channel[sd["calibrated_sensor_token"]],
+            points=points,
+            intensity=intensity,
+            ring=ring,
+            labels=labels,
+            T_ego_from_lidar=T_ego_from_lidar,
+            T_world_from_ego=T_world_from_ego,
+            timestamp=sd["timestamp"] * 1e-6,
+            path=path,
+        )
+
+
+def read_pcd_bin(path: Path) -> np.ndarray:
+    """(N, 5) float32 (x, y, z, intensity, ring) of a nuScenes ``.pcd.bin``; clear error if corrupt."""
+    try:
+        raw = np.fromfile(path, dtype=np.float32)
+    except FileNotFoundError:
+        raise UserError(f"{path}: LiDAR file not found") from None
+    if raw.size % 5:
+        raise UserError(
+            f"{path}: size {raw.size * 4} bytes is not a whole number of 5-float points (truncated?)"
+        )
+    cloud = raw.reshape(-1, 5)
+    if not np.isfinite(cloud).all():
+        raise UserError(f"{path}: contains NaN or infinite values")
+    return cloud
+
+
+def _load_table(path: Path) -> list[dict]:
+    try:
+        rows = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise UserError(
+            f"{path}: table missing (is this a nuScenes corpus? run `tolid-sim verify`)"
+        ) from None
+    except json.JSONDecodeError as err:
+        raise UserError(f"{path}: corrupt JSON at line {err.lineno}") from None
+    if not isinstance(rows, list):
+        raise UserError(f"{path}: expected a JSON list of records")
+    return rows
