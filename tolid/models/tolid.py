@@ -159,7 +159,9 @@ class TolidModel(nn.Module):
     Submodules: ``backbone`` (:class:`WaffleIron`), ``student`` (:class:`DinoVisionTransformer`),
     ``pool`` (:class:`FrustumPooling`), ``inject`` (``J - 1`` :class:`FrustumAttention` or
     :class:`FrustumPoolingInject`), ``projector`` (:class:`Projector`), ``seg_head`` (:class:`SegHead` on
-    ``C_w + C_S`` channels, or ``None``).
+    ``C_w + C_S`` channels, or ``None``). The student's ``patch_embed`` and ``mask_token`` are unused and
+    frozen (``requires_grad=False``); every other parameter receives a gradient from the distillation loss
+    (the segmentation head only when ``grid_xy`` is passed).
     """
 
     def __init__(self, cfg: TolidConfig) -> None:
@@ -186,6 +188,10 @@ class TolidModel(nn.Module):
         self.student: DinoVisionTransformer = build_vit(
             cfg.student, cfg.student_checkpoint, seed=cfg.seed + 1
         )
+        # Frustum Pooling replaces the patch embedding, and nothing is masked: both stay in the state dict
+        # (checkpoint layout) but are frozen, so that DDP sees no unused trainable parameters.
+        self.student.patch_embed.requires_grad_(False)
+        self.student.mask_token.requires_grad_(False)
 
     def forward(
         self,
