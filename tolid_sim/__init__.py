@@ -1,1 +1,3 @@
 """tolid-sim: simulated camera-LiDAR corpora."""
+
+__version__ = "0.1.0"

@@ -6,11 +6,28 @@ import hashlib
 import io
 import json
 import os
+import time
+from collections import defaultdict
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from PIL import Image
+
+
+TIMINGS: defaultdict[str, float] = defaultdict(float)
+"""Seconds spent per stage in this process ('encode', 'write'); read by the generator's summary."""
+
+
+@contextmanager
+def timed(stage: str):
+    """Add the wall time of the block to ``TIMINGS[stage]``."""
+    start = time.perf_counter()
+    try:
+        yield
+    finally:
+        TIMINGS[stage] += time.perf_counter() - start
 
 
 def token(*parts: object) -> str:
@@ -20,13 +37,16 @@ def token(*parts: object) -> str:
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:
     """Write ``data`` to ``path`` via a temporary name and a rename: readers never see a partial file."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    with open(tmp, "wb") as f:
-        f.write(data)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    with timed("write"):
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+        try:
+            with open(tmp, "wb") as f:
+                f.write(data)
+        except BaseException:
+            tmp.unlink(missing_ok=True)  # a full disk or a kill leaves no partial file behind
+            raise
+        os.replace(tmp, path)
 
 
 def canonical_json(obj: Any) -> bytes:
@@ -41,13 +61,15 @@ def atomic_write_json(path: Path, obj: Any) -> None:
 def png_bytes(image: np.ndarray) -> bytes:
     """Lossless PNG of a (H, W) uint8/uint16 or (H, W, 3) uint8 array (no timestamps: deterministic)."""
     buf = io.BytesIO()
-    Image.fromarray(image).save(buf, format="PNG", compress_level=3)
+    with timed("encode"):
+        Image.fromarray(image).save(buf, format="PNG", compress_level=3)
     return buf.getvalue()
 
 
 def jpeg_bytes(rgb: np.ndarray, quality: int) -> bytes:
     buf = io.BytesIO()
-    Image.fromarray(rgb).save(buf, format="JPEG", quality=int(quality))
+    with timed("encode"):
+        Image.fromarray(rgb).save(buf, format="JPEG", quality=int(quality))
     return buf.getvalue()
 
 

@@ -229,7 +229,7 @@ class NuScenesWriter:
         io.atomic_write_bytes(self.root / "maps" / f"{self.log_name(scene_index)}.png", png)
 
     # -- tables ----------------------------------------------------------------------------------
-    def finalize(self, description: str = "") -> dict[str, int]:
+    def finalize(self, description: str = "procedurally generated scene") -> dict[str, int]:
         """Assemble the tables from every fragment; returns the row count of each table."""
         fragments = [json.loads(p.read_text()) for p in sorted(self.frames_dir.glob("s*_f*.json"))]
         tables = _assemble(fragments, self, description)

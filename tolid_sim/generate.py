@@ -1,0 +1,545 @@
+"""``tolid-sim generate``: scenes × rigs × frames → one corpus per rig, resumable, sharded, parallel.
+
+Every rig captures the same scenes, trajectories and agents at the same frame times (the controlled
+cross-sensor setting): frame m of a scene ends each rig's LiDAR sweep at ``t_m = T0 + m / frame_rate``;
+keyframes (every ``keyframe_every`` frames) also carry every camera, each rendered at the instant the
+spinning LiDAR sweeps across its optical axis (as nuScenes synchronises them). Randomness is a pure
+function of (seed, scene, frame, rig), so any frame can be (re)computed alone: that is what makes
+resuming, sharding and merging give the same bytes as one uninterrupted run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import concurrent.futures as cf
+import json
+import math
+import multiprocessing as mp
+import os
+import queue
+import shutil
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import __version__
+from .errors import UserError
+from .formats import FORMATS
+from .formats import io as fio
+from .formats.io import atomic_write_json, canonical_json
+from .geometry import invert_transform
+from .spec import LidarSpec, RigSpec, load_rig, load_rig_dict
+
+T0 = 0.5
+"""Scene time (s) of the first frame's sweep end: agents are already under way."""
+MANIFEST = "manifest.json"
+
+
+class GenerateError(UserError):
+    """A generation request that cannot be carried out as asked."""
+
+
+@dataclass(frozen=True)
+class Job:
+    """Everything that determines a corpus (the manifest header) plus how to run it."""
+
+    rigs: tuple[dict, ...]  # RigSpec dicts, in command-line order
+    recipe: dict  # Recipe dict
+    recipe_name: str
+    n_scenes: int
+    n_frames: int
+    seed: int
+    fmt: str
+    keyframe_every: int
+    frame_rate: float
+    backend: str | None = None
+    shard: tuple[int, int] = (1, 1)  # K/N, 1-based
+
+    def rig_specs(self) -> list[RigSpec]:
+        return [load_rig_dict(r) for r in self.rigs]
+
+    def corpus_key(self) -> str:
+        """Names scenes, samples and instances: shared by every rig, independent of the shard."""
+        return fio.token("corpus", __version__, self.recipe_digest(), self.seed, self.frame_rate)
+
+    def recipe_digest(self) -> str:
+        return fio.token("recipe", canonical_json(self.recipe).decode())
+
+    def header(self, rig: RigSpec) -> dict[str, Any]:
+        """The manifest fields that must match for a folder to be resumed into."""
+        specs = self.rig_specs()
+        return {
+            "generator": "tolid-sim",
+            "version": __version__,
+            "format": self.fmt,
+            "rig": rig.name,
+            "rig_digest": rig.digest(),
+            "recipe": self.recipe_name,
+            "recipe_digest": self.recipe_digest(),
+            "seed": self.seed,
+            "scenes": self.n_scenes,
+            "frames_per_scene": self.n_frames,
+            "keyframe_every": self.keyframe_every,
+            "frame_rate_hz": self.frame_rate,
+            "corpus_key": self.corpus_key(),
+            "paired_rigs": [{"name": r.name, "digest": r.digest()} for r in specs],
+            "backend": self.backend or "default",
+        }
+
+    def scene_indices(self) -> list[int]:
+        k, n = self.shard
+        return [s for s in range(self.n_scenes) if s % n == k - 1]
+
+    def frame_time(self, frame_index: int) -> float:
+        return T0 + frame_index / self.frame_rate
+
+    def scene_seed(self, scene_index: int) -> int:
+        return int(np.random.SeedSequence([self.seed, scene_index]).generate_state(1)[0])
+
+    def scene_name(self, scene_index: int) -> str:
+        return f"{self.recipe_name}-seed{self.seed}-{scene_index:04d}"
+
+
+@dataclass
+class UnitResult:
+    frames: int = 0
+    points: int = 0
+    images: int = 0
+    seconds: dict[str, float] = field(default_factory=dict)
+
+
+def camera_time(lidar: LidarSpec, T_ego_from_cam: np.ndarray, t_end: float) -> float:
+    """Instant (s) a LiDAR sweep ending at ``t_end`` crosses the camera's optical axis.
+
+    Spinning sensors fire column k at k/n of the period from the start azimuth (clockwise); forward
+    sensors at the column nearest the axis, clamped to their field of view.
+    """
+    period = 1.0 / lidar.rate_hz
+    t_start = t_end - period
+    T_lidar_from_cam = invert_transform(lidar.T_ego_from_lidar()) @ T_ego_from_cam
+    axis = T_lidar_from_cam[:3, 2]
+    a = math.atan2(axis[1], axis[0])
+    az = lidar.azimuth
+    centre = math.radians(az.center_deg)
+    if az.spin:
+        frac = ((centre - a) % (2 * math.pi)) / (2 * math.pi)
+    else:
+        fov = math.radians(az.fov_deg)
+        frac = min(max((centre + fov / 2 - a) / fov, 0.0), 1.0)
+    return t_start + frac * period
+
+
+def corpus_writer(
+    fmt: str, root: Path, rig_name: str, corpus_key: str, recipe_name: str, jpeg_quality: int = 90,
+    intensity_scale: float = 1.0,
+):  # fmt: skip
+    """The writer of ``fmt`` for one rig's corpus folder."""
+    if fmt == "nuscenes":
+        from .formats.nuscenes import NuScenesWriter
+
+        return NuScenesWriter(
+            root, rig_name, corpus_key, location=f"sim-{recipe_name}", jpeg_quality=jpeg_quality
+        )
+    from .formats.semantickitti import SemanticKittiWriter
+
+    return SemanticKittiWriter(root, intensity_scale=intensity_scale)
+
+
+def _writer(job: Job, rig: RigSpec, root: Path):
+    return corpus_writer(
+        job.fmt, root, rig.name, job.corpus_key(), job.recipe_name, rig.render.jpeg_quality,
+        rig.lidar.intensity.scale,
+    )  # fmt: skip
+
+
+_progress_queue: Any = None
+
+
+def _init_worker(q: Any) -> None:
+    global _progress_queue
+    _progress_queue = q
+
+
+def run_unit(job: Job, out: str, scene_index: int, frames: list[int]) -> UnitResult:
+    """Compute and write ``frames`` of one scene for every rig (one worker's share)."""
+    from .camera import RigRenderer, compile_for_rig, select_gl_backend
+    from .formats.capture import Box, CameraCapture, FrameCapture, LidarCapture
+    from .lidar import make_backend, simulate_sweep
+    from .scene.builder import build_scene
+    from .scene.recipe import Recipe
+
+    rigs = job.rig_specs()
+    writers = [_writer(job, rig, Path(out) / rig.name) for rig in rigs]
+    todo = [f for f in frames if not all(w.frame_done(scene_index, f) for w in writers)]
+    result = UnitResult()
+    if not todo:
+        return result
+    fio.TIMINGS.clear()
+    timings: dict[str, float] = {"scene": 0.0, "raycast": 0.0, "render": 0.0}
+    tic = time.perf_counter()
+    duration = job.frame_time(max(frames)) + 1.0
+    scene = build_scene(
+        Recipe.model_validate(job.recipe), seed=job.scene_seed(scene_index), duration=duration
+    )
+    scene.name = job.scene_name(scene_index)
+    select_gl_backend()
+    per_rig = []
+    for rig in rigs:
+        compiled = compile_for_rig(scene, rig)
+        per_rig.append(
+            (
+                rig,
+                compiled,
+                compiled.new_data(0.0),
+                RigRenderer(compiled, rig),
+                make_backend(job.backend, compiled),
+            )
+        )
+    timings["scene"] += time.perf_counter() - tic
+    try:
+        for f in todo:
+            t_end = job.frame_time(f)
+            keyframe = f % job.keyframe_every == 0
+            for r, (rig, compiled, data, renderer, backend) in enumerate(per_rig):
+                writer = writers[r]
+                if writer.frame_done(scene_index, f):
+                    continue
+                rng = np.random.default_rng([job.seed, scene_index, f, r])
+                lidars = []
+                for lidar_spec in rig.lidars:
+                    tic = time.perf_counter()
+                    sweep = simulate_sweep(compiled, data, lidar_spec, t_end, rng, backend=backend)
+                    timings["raycast"] += time.perf_counter() - tic
+                    lidars.append(
+                        LidarCapture(
+                            channel=lidar_spec.name,
+                            points=sweep.points,
+                            intensity=sweep.intensity,
+                            ring=sweep.ring,
+                            time=sweep.time,
+                            sim_class=sweep.sim_class,
+                            instance=sweep.instance,
+                            timestamp=t_end,
+                            T_world_from_ego=compiled.T_world_from_ego(t_end),
+                            T_ego_from_sensor=lidar_spec.T_ego_from_lidar(),
+                        )
+                    )
+                    result.points += len(sweep.points)
+                cameras = []
+                if keyframe:
+                    tic = time.perf_counter()
+                    for cam in rig.cameras:
+                        t_cam = camera_time(rig.lidar, cam.T_ego_from_cam(), t_end)
+                        img = renderer.render(data, cam.name, t_cam)
+                        cameras.append(
+                            CameraCapture(
+                                channel=cam.name,
+                                rgb=img.rgb,
+                                depth=img.depth,
+                                sim_class=img.sim_class,
+                                instance=img.instance,
+                                K=img.K,
+                                timestamp=t_cam,
+                                T_world_from_ego=compiled.T_world_from_ego(t_cam),
+                                T_ego_from_sensor=cam.T_ego_from_cam(),
+                            )
+                        )
+                    timings["render"] += time.perf_counter() - tic
+                    result.images += len(cameras)
+                boxes = [
+                    Box(
+                        instance=b["instance"],
+                        sim_class=b["sim_class"],
+                        center=b["center"],
+                        size=b["size"],
+                        rotation=b["rotation"],
+                        velocity=b["velocity"],
+                        parked=b["parked"],
+                    )
+                    for b in (compiled.boxes(t_end) if keyframe else [])
+                ]
+                writer.write_frame(FrameCapture(scene_index, scene.name, f, keyframe, lidars, cameras, boxes))
+            result.frames += 1
+            if _progress_queue is not None:
+                _progress_queue.put(1)
+    finally:
+        for _, _, _, renderer, _ in per_rig:
+            renderer.close()
+    timings["encode"] = fio.TIMINGS["encode"]
+    timings["write"] = fio.TIMINGS["write"]
+    result.seconds = timings
+    return result
+
+
+def plan(job: Job, workers: int) -> list[tuple[int, list[int]]]:
+    """Work units (scene, frames): whole scenes, split into contiguous chunks when workers outnumber them."""
+    scenes = job.scene_indices()
+    chunks = max(1, math.ceil(workers / max(1, len(scenes)))) if workers > 1 else 1
+    chunks = min(chunks, job.n_frames)
+    units = []
+    for s in scenes:
+        for part in np.array_split(np.arange(job.n_frames), chunks):
+            if len(part):
+                units.append((s, [int(f) for f in part]))
+    return units
+
+
+def prepare_output(job: Job, out: Path) -> None:
+    """Create or check each rig folder: refuse a folder holding a different corpus, never overwrite it."""
+    for rig in job.rig_specs():
+        root = out / rig.name
+        header = job.header(rig)
+        mpath = root / MANIFEST
+        if mpath.exists():
+            try:
+                old = json.loads(mpath.read_text())
+            except json.JSONDecodeError:
+                raise GenerateError(
+                    f"{mpath}: corrupt manifest; move the folder away or choose another --out"
+                ) from None
+            diff = sorted(k for k in header if old.get(k) != header[k])
+            if diff:
+                raise GenerateError(
+                    f"{root} holds a different corpus ({', '.join(diff)} differ); refusing to overwrite it — "
+                    "choose another --out or delete that folder"
+                )
+            if old.get("shard") != _shard_text(job):
+                raise GenerateError(
+                    f"{root} was written as shard {old.get('shard')}; resume it with the same --shard"
+                )
+        elif root.exists() and any(root.iterdir()):
+            raise GenerateError(f"{root} exists and is not a tolid-sim corpus; refusing to write into it")
+        else:
+            atomic_write_json(mpath, {**header, "shard": _shard_text(job), "complete": False, "frames": []})
+
+
+def _shard_text(job: Job) -> str | None:
+    return None if job.shard == (1, 1) else f"{job.shard[0]}/{job.shard[1]}"
+
+
+def finalize(job: Job, out: Path) -> dict[str, Any]:
+    """Assemble each rig's tables and complete its manifest from the finished frames."""
+    stats = {}
+    for rig in job.rig_specs():
+        root = out / rig.name
+        writer = _writer(job, rig, root)
+        expected = len(job.scene_indices()) * job.n_frames
+        stats[rig.name] = finalize_corpus(writer, root, job.header(rig), _shard_text(job), expected)
+    return stats
+
+
+def finalize_corpus(writer: Any, root: Path, header: dict, shard: str | None, expected_frames: int) -> dict:
+    """Write a corpus' tables and its manifest (header, shard, finished frames) from its fragments."""
+    counts = writer.finalize()
+    frames = sorted(p.stem for p in (root / ".frames").glob("s*_f*.json"))
+    manifest = {**header, "shard": shard, "complete": len(frames) == expected_frames, "frames": frames}
+    atomic_write_json(root / MANIFEST, manifest)
+    return counts
+
+
+def generate(job: Job, out: Path, workers: int = 1, progress: bool = True) -> dict[str, Any]:
+    """Run (or resume) ``job`` into ``out``; returns a summary."""
+    out.mkdir(parents=True, exist_ok=True)
+    prepare_output(job, out)
+    units = plan(job, workers)
+    total = sum(len(f) for _, f in units)
+    start = time.perf_counter()
+    results: list[UnitResult] = []
+    from tqdm import tqdm
+
+    bar = tqdm(total=total, unit="frame", disable=not progress, desc="generate", dynamic_ncols=True)
+    try:
+        if workers <= 1:
+            global _progress_queue
+            q: Any = queue.SimpleQueue()
+            _progress_queue = q
+            for s, frames in units:
+                results.append(run_unit(job, str(out), s, frames))
+                while not q.empty():
+                    bar.update(q.get())
+            _progress_queue = None
+        else:
+            ctx = mp.get_context("spawn")
+            q = ctx.Manager().Queue()
+            with cf.ProcessPoolExecutor(
+                workers, mp_context=ctx, initializer=_init_worker, initargs=(q,)
+            ) as pool:
+                futures = [pool.submit(run_unit, job, str(out), s, frames) for s, frames in units]
+                pending = set(futures)
+                while pending:
+                    done, pending = cf.wait(pending, timeout=0.2)
+                    while True:
+                        try:
+                            bar.update(q.get_nowait())
+                        except queue.Empty:
+                            break
+                    for fut in done:
+                        results.append(fut.result())
+    except cf.process.BrokenProcessPool:
+        raise GenerateError(
+            "a worker process died (out of memory or killed); the finished frames are kept — rerun the same "
+            "command to resume"
+        ) from None
+    except OSError as err:
+        if err.errno == 28:
+            raise GenerateError(
+                f"disk full while writing ({err.filename}); the finished frames are kept — free space and "
+                "rerun the same command to resume"
+            ) from None
+        raise
+    finally:
+        bar.close()
+    stats = finalize(job, out)
+    seconds: dict[str, float] = {}
+    for r in results:
+        for k, v in r.seconds.items():
+            seconds[k] = seconds.get(k, 0.0) + v
+    size = sum(
+        p.stat().st_size for rig in job.rig_specs() for p in (out / rig.name).rglob("*") if p.is_file()
+    )
+    return {
+        "frames": sum(r.frames for r in results),
+        "points": sum(r.points for r in results),
+        "images": sum(r.images for r in results),
+        "bytes": size,
+        "seconds": time.perf_counter() - start,
+        "stage_seconds": seconds,
+        "tables": stats,
+    }
+
+
+def make_job(
+    rigs: list[str],
+    recipe: str,
+    n_scenes: int,
+    n_frames: int,
+    seed: int,
+    fmt: str = "nuscenes",
+    keyframe_every: int = 1,
+    shard: str | None = None,
+    backend: str | None = None,
+    frame_rate: float | None = None,
+) -> Job:
+    """Validate the command-line request and resolve presets into a :class:`Job`."""
+    from .scene.recipe import load_recipe
+
+    if not rigs:
+        raise GenerateError("give at least one --rig")
+    if n_scenes < 1 or n_frames < 1:
+        raise GenerateError("--scenes and --frames must be at least 1")
+    if keyframe_every < 1:
+        raise GenerateError("--keyframe-every must be at least 1")
+    if fmt not in FORMATS:
+        raise GenerateError(f"--format {fmt!r}: expected one of {', '.join(FORMATS)}")
+    specs = [load_rig(r) for r in rigs]
+    names = [s.name for s in specs]
+    if len(set(names)) != len(names):
+        raise GenerateError(
+            f"two --rig specs share the name {sorted(n for n in names if names.count(n) > 1)[0]!r}"
+        )
+    if fmt == "semantickitti":
+        for s in specs:
+            if not s.cameras:
+                raise GenerateError(f"rig {s.name}: the SemanticKITTI layout needs a camera (image_2)")
+    k, n = 1, 1
+    if shard is not None:
+        try:
+            k, n = (int(x) for x in shard.split("/"))
+        except ValueError:
+            raise GenerateError(f"--shard {shard!r}: expected K/N, e.g. 1/4") from None
+        if not 1 <= k <= n:
+            raise GenerateError(f"--shard {shard!r}: K must be in 1..N")
+    rec = load_recipe(recipe)
+    rate = frame_rate if frame_rate is not None else min(lidar.rate_hz for s in specs for lidar in s.lidars)
+    return Job(
+        rigs=tuple(s.to_dict() for s in specs),
+        recipe=rec.model_dump(mode="json"),
+        recipe_name=Path(recipe).stem if recipe.endswith((".yaml", ".yml")) else recipe,
+        n_scenes=n_scenes,
+        n_frames=n_frames,
+        seed=seed,
+        fmt=fmt,
+        keyframe_every=keyframe_every,
+        frame_rate=float(rate),
+        backend=backend,
+        shard=(k, n),
+    )
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--rig", action="append", required=True, help="rig preset or YAML (repeat for pairs)")
+    parser.add_argument("--scene", required=True, help="scene recipe preset or YAML")
+    parser.add_argument("--scenes", type=int, default=1, help="number of scenes")
+    parser.add_argument("--frames", type=int, default=10, help="LiDAR frames per scene")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--format", choices=FORMATS, default="nuscenes")
+    parser.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
+    parser.add_argument("--shard", default=None, help="K/N: generate only this shard of the scenes")
+    parser.add_argument("--keyframe-every", type=int, default=1, help="a keyframe every K frames (default 1)")
+    parser.add_argument(
+        "--frame-rate", type=float, default=None, help="frames per second (default: LiDAR rate)"
+    )
+    parser.add_argument("--backend", default=None, help="ray-casting backend: embree (default) or mujoco")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def _print_summary(summary: dict[str, Any], out: Path) -> None:
+    secs = summary["seconds"]
+    fps = summary["frames"] / secs if secs > 0 else 0.0
+    print(
+        f"wrote {summary['frames']} frames ({fps:.2f} frames/s), {summary['points']:,} points, "
+        f"{summary['images']} images, {summary['bytes'] / 1e6:.1f} MB in {secs:.1f} s to {out}"
+    )
+    stage = summary["stage_seconds"]
+    busy = sum(stage.values())
+    if busy > 0:
+        shares = ", ".join(f"{k} {100 * v / busy:.0f}%" for k, v in stage.items())
+        print(f"time shares (worker time): {shares}")
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.workers < 1:
+        raise GenerateError("--workers must be at least 1")
+    job = make_job(
+        args.rig, args.scene, args.scenes, args.frames, args.seed, args.format, args.keyframe_every,
+        args.shard, args.backend, args.frame_rate,
+    )  # fmt: skip
+    summary = generate(job, args.out, workers=args.workers, progress=not args.quiet and sys.stderr.isatty())
+    _print_summary(summary, args.out)
+    return 0
+
+
+def run_demo(out: Path) -> int:
+    """The demo's corpus: nuScenes and SemanticKITTI rigs over the same two small urban scenes, verified."""
+    from .verify import verify_corpus
+
+    if out.exists() and not (out / "nuscenes" / MANIFEST).exists():
+        raise GenerateError(f"{out} exists and is not a demo corpus; remove it or pass --out")
+    job = make_job(["nuscenes", "semantickitti"], "urban", n_scenes=2, n_frames=4, seed=0, keyframe_every=2)
+    summary = generate(job, out, workers=min(2, os.cpu_count() or 1), progress=sys.stderr.isatty())
+    _print_summary(summary, out)
+    status = 0
+    for rig in ("nuscenes", "semantickitti"):
+        report = verify_corpus(out / rig)
+        print(report.text())
+        status |= 0 if report.ok else 1
+    return status
+
+
+def copy_corpus(src: Path, dst: Path) -> None:
+    """Hard-link (or copy) every file of ``src`` into ``dst`` (used by merge)."""
+    for p in src.rglob("*"):
+        if p.is_file() and p.name != MANIFEST:
+            target = dst / p.relative_to(src)
+            target.parent.mkdir(parents=True, exist_ok=True)
+            if target.exists():
+                continue
+            try:
+                os.link(p, target)
+            except OSError:
+                shutil.copy2(p, target)
