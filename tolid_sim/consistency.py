@@ -1,0 +1,203 @@
+"""Projection consistency between LiDAR points and a rendered camera view (pure numpy, no mujoco).
+
+Each point is projected with :func:`tolid_sim.geometry.project_points` and the rig calibration, then
+compared with what the camera recorded at that pixel: its depth image (metric z-depth, 0 = nothing)
+and its class image. Used by the rendering tests and by ``tolid-sim verify`` on stored corpora.
+
+Definitions (all per camera):
+
+- *visible*: ``project_points`` says in front of the camera (depth > ``min_depth``) and inside the
+  image; a visibility violation is a point reported visible although it lies behind the camera or
+  outside the image (must be 0).
+- *near an edge*: the rendered depth within ``edge_radius_px`` pixels of the point's pixel varies by
+  more than ``edge_jump_m`` (including pixels that saw nothing), or another projected point within
+  ``edge_radius_px`` pixels differs in depth by more than ``edge_jump_m``. Edge points are left out of
+  the depth and class statistics.
+- *occluded*: the camera saw a surface clearly in front of the point (rendered depth below the point's
+  depth by more than ``occlusion_rel`` of it plus ``occlusion_abs_m``): the LiDAR sees around an object
+  the camera, mounted elsewhere, sees. Counted, and left out of the statistics.
+- The rendered depth at a point is interpolated bilinearly in *inverse* depth between the four pixel
+  centres around its sub-pixel position (exact for planes); nearest pixel where a neighbour is empty.
+  The class is the class of the nearest pixel.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from scipy import ndimage
+from scipy.spatial import cKDTree
+
+from .geometry import project_points, transform_points
+
+
+def _sample_depth(depth: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """Bilinear inverse-depth sample of ``depth`` (H, W) at (N, 2) sub-pixel positions; 0 = nothing."""
+    H, W = depth.shape
+    u = np.clip(uv[:, 0], 0, W - 1)
+    v = np.clip(uv[:, 1], 0, H - 1)
+    u0 = np.minimum(np.floor(u).astype(np.int64), max(W - 2, 0))
+    v0 = np.minimum(np.floor(v).astype(np.int64), max(H - 2, 0))
+    u1, v1 = np.minimum(u0 + 1, W - 1), np.minimum(v0 + 1, H - 1)
+    a, b = u - u0, v - v0
+    d = np.stack([depth[v0, u0], depth[v0, u1], depth[v1, u0], depth[v1, u1]], axis=1).astype(np.float64)
+    w = np.stack([(1 - a) * (1 - b), a * (1 - b), (1 - a) * b, a * b], axis=1)
+    full = np.all(d > 0, axis=1)
+    inv = np.sum(w * np.where(d > 0, 1.0 / np.where(d > 0, d, 1.0), 0.0), axis=1)
+    out = np.zeros(len(uv))
+    out[full] = 1.0 / inv[full]
+    nearest = np.floor(uv + 0.5).astype(np.int64)
+    nu = np.clip(nearest[:, 0], 0, W - 1)
+    nv = np.clip(nearest[:, 1], 0, H - 1)
+    out[~full] = depth[nv[~full], nu[~full]]
+    return out
+
+
+def edge_mask(depth: np.ndarray, radius_px: int = 3, jump_m: float = 0.5) -> np.ndarray:
+    """(H, W) bool: the depth within ``radius_px`` (square window) varies by more than ``jump_m``."""
+    size = 2 * radius_px + 1
+    hi = ndimage.maximum_filter(depth, size=size, mode="nearest")
+    lo = ndimage.minimum_filter(depth, size=size, mode="nearest")
+    return (hi - lo) > jump_m
+
+
+def _point_edges(uv: np.ndarray, z: np.ndarray, radius_px: float, jump_m: float) -> np.ndarray:
+    """(N,) bool: another point within ``radius_px`` pixels has a depth differing by over ``jump_m``."""
+    out = np.zeros(len(uv), dtype=bool)
+    if len(uv) < 2:
+        return out
+    pairs = cKDTree(uv).query_pairs(radius_px, output_type="ndarray")
+    if len(pairs):
+        jump = np.abs(z[pairs[:, 0]] - z[pairs[:, 1]]) > jump_m
+        out[pairs[jump, 0]] = True
+        out[pairs[jump, 1]] = True
+    return out
+
+
+def consistency_stats(
+    points: np.ndarray,
+    point_class: np.ndarray,
+    depth_image: np.ndarray,
+    class_image: np.ndarray | None,
+    K: np.ndarray,
+    T_cam_from_points: np.ndarray | None = None,
+    *,
+    edge_radius_px: int = 3,
+    edge_jump_m: float = 0.5,
+    occlusion_rel: float = 0.05,
+    occlusion_abs_m: float = 0.2,
+    min_depth: float = 1e-3,
+    keep_arrays: bool = False,
+) -> dict[str, Any]:
+    """Compare (N, 3) points (frame mapped to the OpenCV camera by ``T_cam_from_points``, camera frame
+    when None) with a depth image (H, W) in metres and a class image (H, W) of the same class ids as
+    ``point_class`` (N,). ``K`` (3, 3) pixels.
+
+    Returns a dict of plain floats / ints: ``n_points``, ``n_visible``, ``n_behind``, ``n_outside``,
+    ``visibility_violations``, ``n_edge``, ``n_empty`` (visible, camera saw nothing), ``n_occluded``,
+    ``n_compared`` (visible, off edges, seen, not occluded), ``median_abs_depth_error_m``,
+    ``p99_abs_depth_error_m``, ``p99_rel_depth_error`` (|Δz| / z), ``max_rel_depth_error``,
+    ``class_agreement`` (fraction of compared points whose pixel has their class; NaN without a class
+    image) and ``occluded_fraction`` (of visible points off edges). With ``keep_arrays`` it also holds
+    the per-point arrays ``_abs_err``, ``_rel_err`` and ``_class_ok`` of the compared points, which
+    :func:`merge_stats` uses for exact pooled percentiles.
+    """
+    depth_image = np.asarray(depth_image)
+    H, W = depth_image.shape
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if T_cam_from_points is not None:
+        pts = transform_points(T_cam_from_points, pts)
+    point_class = np.asarray(point_class).reshape(-1)
+    proj = project_points(pts, K, (W, H), None, min_depth=min_depth)
+    z = proj.depth
+    behind = z <= min_depth
+    inside = (
+        (proj.uv[:, 0] >= -0.5)
+        & (proj.uv[:, 0] < W - 0.5)
+        & (proj.uv[:, 1] >= -0.5)
+        & (proj.uv[:, 1] < H - 0.5)
+    )
+    outside = ~behind & ~inside
+    violations = int(np.sum(proj.visible & (behind | ~inside)))
+    vis = np.nonzero(proj.visible)[0]
+    uv, zv = proj.uv[vis], z[vis]
+    pix = proj.pixels()[vis]
+    cols, rows = np.clip(pix[:, 0], 0, W - 1), np.clip(pix[:, 1], 0, H - 1)
+    edge = edge_mask(depth_image, edge_radius_px, edge_jump_m)[rows, cols]
+    edge |= _point_edges(uv, zv, edge_radius_px, edge_jump_m)
+    rendered = _sample_depth(depth_image, uv)
+    empty = rendered <= 0
+    occluded = ~empty & (rendered < zv * (1 - occlusion_rel) - occlusion_abs_m)
+    keep = ~edge & ~empty & ~occluded
+    err = np.abs(rendered[keep] - zv[keep])
+    rel = err / zv[keep]
+    n_keep = int(keep.sum())
+
+    def q(a: np.ndarray, p: float) -> float:
+        return float(np.percentile(a, p)) if len(a) else float("nan")
+
+    if class_image is not None:
+        class_ok = np.asarray(class_image)[rows[keep], cols[keep]] == point_class[vis][keep]
+        agree = float(np.mean(class_ok)) if n_keep else float("nan")
+    else:
+        class_ok, agree = np.zeros(0, dtype=bool), float("nan")
+    off_edge = int((~edge & ~empty).sum())
+    out: dict[str, Any] = {
+        "n_points": len(pts),
+        "n_visible": len(vis),
+        "n_behind": int(behind.sum()),
+        "n_outside": int(outside.sum()),
+        "visibility_violations": violations,
+        "n_edge": int(edge.sum()),
+        "n_empty": int((~edge & empty).sum()),
+        "n_occluded": int((~edge & occluded).sum()),
+        "n_compared": n_keep,
+        "median_abs_depth_error_m": q(err, 50),
+        "p99_abs_depth_error_m": q(err, 99),
+        "p99_rel_depth_error": q(rel, 99),
+        "max_rel_depth_error": float(rel.max()) if n_keep else float("nan"),
+        "class_agreement": agree,
+        "occluded_fraction": float((~edge & occluded).sum() / off_edge) if off_edge else 0.0,
+    }
+    if keep_arrays:
+        out.update(_abs_err=err, _rel_err=rel, _class_ok=class_ok)
+    return out
+
+
+def merge_stats(stats: list[dict[str, Any]]) -> dict[str, Any]:
+    """Pool several :func:`consistency_stats` results (cameras, frames): counts are summed; with the
+    per-point arrays (``keep_arrays=True``) percentiles and agreement are exact over the pooled points,
+    otherwise the worst camera's percentile and the count-weighted mean agreement."""
+    if not stats:
+        return {}
+    out: dict[str, Any] = {k: int(sum(s[k] for s in stats)) for k in stats[0] if k.startswith("n_")}
+    out["visibility_violations"] = int(sum(s["visibility_violations"] for s in stats))
+    if all("_abs_err" in s for s in stats):
+        err = np.concatenate([s["_abs_err"] for s in stats])
+        rel = np.concatenate([s["_rel_err"] for s in stats])
+        ok = np.concatenate([s["_class_ok"] for s in stats])
+        has = len(err) > 0
+        out["median_abs_depth_error_m"] = float(np.median(err)) if has else float("nan")
+        out["p99_abs_depth_error_m"] = float(np.percentile(err, 99)) if has else float("nan")
+        out["p99_rel_depth_error"] = float(np.percentile(rel, 99)) if has else float("nan")
+        out["max_rel_depth_error"] = float(rel.max()) if has else float("nan")
+        out["class_agreement"] = float(ok.mean()) if len(ok) else float("nan")
+    else:
+        w = np.array([s["n_compared"] for s in stats], dtype=np.float64)
+        for k in (
+            "median_abs_depth_error_m",
+            "p99_abs_depth_error_m",
+            "p99_rel_depth_error",
+            "max_rel_depth_error",
+        ):
+            v = np.array([s[k] for s in stats], dtype=np.float64)[w > 0]
+            out[k] = float(np.max(v)) if len(v) else float("nan")
+        ca = np.array([s["class_agreement"] for s in stats], dtype=np.float64)
+        good = (w > 0) & np.isfinite(ca)
+        out["class_agreement"] = (
+            float(np.sum(ca[good] * w[good]) / w[good].sum()) if good.any() else float("nan")
+        )
+    off = out["n_compared"] + out["n_occluded"]
+    out["occluded_fraction"] = float(out["n_occluded"] / off) if off else 0.0
+    return out
