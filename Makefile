@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 SYSTEM_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1 libosmesa6
 export MUJOCO_GL ?= egl
 
-.PHONY: demo test setup system-packages lint bench clean devkit-check
+.PHONY: demo test setup system-packages lint bench clean devkit-venv
 
 setup: $(STAMP)
 
@@ -30,7 +30,17 @@ $(STAMP): pyproject.toml setup.py | system-packages
 	$(PY) -m pip install -q -e '.[test]'
 	touch $(STAMP)
 
-test: system-packages $(STAMP)
+DEVKIT_STAMP := .venv-devkit/.installed
+
+# The official nuScenes devkit needs numpy < 2: it gets its own environment for the format check.
+devkit-venv: $(DEVKIT_STAMP)
+
+$(DEVKIT_STAMP):
+	$(PYTHON) -m venv .venv-devkit
+	.venv-devkit/bin/python -m pip install -q 'numpy<2' nuscenes-devkit
+	touch $(DEVKIT_STAMP)
+
+test: system-packages $(STAMP) $(DEVKIT_STAMP)
 	$(VENV)/bin/ruff check tolid_sim tolid tests bench
 	$(VENV)/bin/pytest tests
 
@@ -41,4 +51,4 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff check tolid_sim tolid tests bench
 
 clean:
-	rm -rf $(VENV) build *.egg-info
+	rm -rf $(VENV) .venv-devkit build *.egg-info

@@ -31,7 +31,7 @@ from .errors import UserError
 from .formats import FORMATS
 from .formats import io as fio
 from .formats.io import atomic_write_json, canonical_json
-from .geometry import invert_transform
+from .geometry import invert_transform, make_transform
 from .spec import LidarSpec, RigSpec, load_rig, load_rig_dict
 
 T0 = 0.5
@@ -170,6 +170,7 @@ def run_unit(job: Job, out: str, scene_index: int, frames: list[int]) -> UnitRes
     from .formats.capture import Box, CameraCapture, FrameCapture, LidarCapture
     from .lidar import make_backend, simulate_sweep
     from .scene.builder import build_scene
+    from .scene.drivable import drivable_mask
     from .scene.recipe import Recipe
 
     rigs = job.rig_specs()
@@ -199,7 +200,17 @@ def run_unit(job: Job, out: str, scene_index: int, frames: list[int]) -> UnitRes
                 make_backend(job.backend, compiled),
             )
         )
+    # nuScenes global coordinates are positive with the map's bottom-left pixel at the origin
+    mask, origin = drivable_mask(per_rig[0][1], per_rig[0][2])
+    T_global_from_world = make_transform(None, [-origin[0], -origin[1], 0.0])
+    for writer in writers:
+        if hasattr(writer, "write_map"):
+            writer.write_map(scene_index, mask)
     timings["scene"] += time.perf_counter() - tic
+
+    def ego_pose(compiled: Any, t: float) -> np.ndarray:
+        return T_global_from_world @ compiled.T_world_from_ego(t)
+
     try:
         for f in todo:
             t_end = job.frame_time(f)
@@ -224,7 +235,7 @@ def run_unit(job: Job, out: str, scene_index: int, frames: list[int]) -> UnitRes
                             sim_class=sweep.sim_class,
                             instance=sweep.instance,
                             timestamp=t_end,
-                            T_world_from_ego=compiled.T_world_from_ego(t_end),
+                            T_world_from_ego=ego_pose(compiled, t_end),
                             T_ego_from_sensor=lidar_spec.T_ego_from_lidar(),
                         )
                     )
@@ -244,7 +255,7 @@ def run_unit(job: Job, out: str, scene_index: int, frames: list[int]) -> UnitRes
                                 instance=img.instance,
                                 K=img.K,
                                 timestamp=t_cam,
-                                T_world_from_ego=compiled.T_world_from_ego(t_cam),
+                                T_world_from_ego=ego_pose(compiled, t_cam),
                                 T_ego_from_sensor=cam.T_ego_from_cam(),
                             )
                         )
@@ -254,7 +265,7 @@ def run_unit(job: Job, out: str, scene_index: int, frames: list[int]) -> UnitRes
                     Box(
                         instance=b["instance"],
                         sim_class=b["sim_class"],
-                        center=b["center"],
+                        center=b["center"] + T_global_from_world[:3, 3],
                         size=b["size"],
                         rotation=b["rotation"],
                         velocity=b["velocity"],

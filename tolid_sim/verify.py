@@ -126,6 +126,9 @@ def verify_nuscenes(root: Path, consistency: bool = True, max_samples: int | Non
         link(where, "visibility", r["visibility_token"])
         for a in r["attribute_tokens"]:
             link(where, "attribute", a)
+    for r in tables["map"]:
+        if r.get("filename") and not (root / r["filename"]).exists():
+            report.problem(f"map {r['token']}", f"{root / r['filename']} missing")
     for r in tables["instance"]:
         link(f"instance {r['token']}", "category", r["category_token"])
     seg_by_sd = {r["sample_data_token"]: r["filename"] for r in tables["lidarseg"]}

@@ -15,7 +15,6 @@ from typing import Any
 import numpy as np
 from PIL import Image
 
-
 TIMINGS: defaultdict[str, float] = defaultdict(float)
 """Seconds spent per stage in this process ('encode', 'write'); read by the generator's summary."""
 

@@ -224,9 +224,13 @@ class NuScenesWriter:
             "sample_data", self.corpus_key, self.rig_name, frame.scene_index, frame.frame_index, channel
         )
 
-    def write_map(self, scene_index: int, png: bytes) -> None:
-        """Store the bird's-eye class raster of a scene as its map image (``maps/<scene>.png``)."""
-        io.atomic_write_bytes(self.root / "maps" / f"{self.log_name(scene_index)}.png", png)
+    def map_filename(self, scene_index: int) -> str:
+        return f"maps/{self.log_name(scene_index)}.png"
+
+    def write_map(self, scene_index: int, mask: np.ndarray) -> None:
+        """Store a scene's drivable-area mask ((H, W) uint8, 0.1 m/pixel, bottom-left pixel at global
+        (0, 0)) as its nuScenes map image, the devkit's ``MapMask`` underlay."""
+        io.atomic_write_bytes(self.root / self.map_filename(scene_index), io.png_bytes(mask))
 
     # -- tables ----------------------------------------------------------------------------------
     def finalize(self, description: str = "procedurally generated scene") -> dict[str, int]:
@@ -431,11 +435,12 @@ def _assemble(fragments: list[dict], writer: NuScenesWriter, description: str) -
     ]
     tables["map"] = [
         {
-            "token": io.token("map", key, rig),
-            "log_tokens": log_tokens,
+            "token": io.token("map", key, rig, scene_index),
+            "log_tokens": [log_token],
             "category": "semantic_prior",
-            "filename": "",
+            "filename": writer.map_filename(scene_index),
         }
+        for scene_index, log_token in zip(sorted(by_scene), log_tokens, strict=True)
     ]
     return tables
 

@@ -16,6 +16,10 @@ from tolid_sim.geometry import invert_transform
 
 def _write(root, frames, order=None):
     w = NuScenesWriter(root, "nuscenes", corpus_key="k0", location="sim-urban")
+    for s in sorted({f.scene_index for f in frames}):
+        mask = np.zeros((600, 800), dtype=np.uint8)
+        mask[200:400] = 255
+        w.write_map(s, mask)
     for i in order if order is not None else range(len(frames)):
         w.write_frame(frames[i])
     return w, w.finalize()
