@@ -44,6 +44,9 @@ BACKEND_PACKAGES = {"egl": "libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1", "osme
 PIXEL_PITCH_M = 3e-6
 """Nominal sensor pixel pitch (m) giving MuJoCo's ``sensor_size``; the image does not depend on it."""
 
+FAR_EMPTY_FRACTION = 0.999
+"""Depth beyond this fraction of the far plane distance reads as "no surface"."""
+
 QUALITY = {  # quality -> (offscreen multisamples, shadow map size)
     "low": (0, 1024),
     "medium": (4, 2048),
@@ -457,11 +460,18 @@ class RigRenderer:
                 flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = 0
                 flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = 1
                 flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = 1
-                ids = np.empty((H, W, 3), dtype=np.uint8)
-                zbuf = np.empty((H, W), dtype=np.float32)
+                # segmentation alone still needs depth when the camera's far_m cuts the model's zfar
+                need_z = depth or cam.far_m < self._far * FAR_EMPTY_FRACTION
+                ids = np.empty((H, W, 3), dtype=np.uint8) if segmentation else None
+                zbuf = np.empty((H, W), dtype=np.float32) if need_z else None
                 off.render(rect, ids, zbuf)
                 self._fill_depth_segmentation(
-                    frame, cam, off.scene, ids[::-1], zbuf[::-1], depth, segmentation
+                    frame,
+                    cam,
+                    off.scene,
+                    None if ids is None else ids[::-1],
+                    None if zbuf is None else zbuf[::-1],
+                    depth,
                 )
         finally:
             np.copyto(flags, saved)
@@ -482,42 +492,52 @@ class RigRenderer:
             out[name] = self.render(data, name, float(t), rgb=rgb, depth=depth, segmentation=segmentation)
         return out
 
+    @property
+    def _far(self) -> float:
+        return float(np.float32(self.model.vis.map.zfar * self.model.stat.extent))
+
+    def _metric_depth(self, zbuf: np.ndarray) -> np.ndarray:
+        """Reversed-Z window depth (mjDEPTH_ZEROFAR) -> metric z (m), with glFrustum's float32 terms."""
+        near = np.float32(self.model.vis.map.znear * self.model.stat.extent)
+        far = np.float32(self._far)
+        c = np.float32(-0.5) * (-(far + near) / (far - near)) - np.float32(0.5)
+        d = np.float32(-0.5) * (-(np.float32(2) * far * near) / (far - near))
+        return (np.float64(d) / (zbuf.astype(np.float64) + np.float64(c))).astype(np.float32)
+
     def _fill_depth_segmentation(
         self,
         frame: CameraFrame,
         cam: CameraSpec,
         scn: mujoco.MjvScene,
-        ids: np.ndarray,
-        zbuf: np.ndarray,
+        ids: np.ndarray | None,
+        zbuf: np.ndarray | None,
         want_depth: bool,
-        want_seg: bool,
     ) -> None:
-        # Segment ids: colour = segid + 1 (0 = background); map each to a geom id (−1 if not a geom).
-        seg = (
-            ids[..., 0].astype(np.int32)
-            | (ids[..., 1].astype(np.int32) << 8)
-            | (ids[..., 2].astype(np.int32) << 16)
-        )
-        n = scn.ngeom
-        lut = np.full(n + 2, -1, dtype=np.int32)
-        for i in range(n):
-            g = scn.geoms[i]
-            if g.segid >= 0 and g.objtype == mujoco.mjtObj.mjOBJ_GEOM:
-                lut[g.segid + 1] = g.objid
-        geom = lut[np.clip(seg, 0, n + 1)]
-        near = np.float32(self.model.vis.map.znear * self.model.stat.extent)
-        far = np.float32(self.model.vis.map.zfar * self.model.stat.extent)
-        # Reversed-Z (mjDEPTH_ZEROFAR) window depth -> metric z, as glFrustum computes it in float32.
-        c = np.float32(-0.5) * (-(far + near) / (far - near)) - np.float32(0.5)
-        d = np.float32(-0.5) * (-(np.float32(2) * far * near) / (far - near))
-        z = (np.float64(d) / (zbuf.astype(np.float64) + np.float64(c))).astype(np.float32)
-        empty = (geom < 0) | (z >= min(float(far) * (1 - 1e-6), cam.far_m))
-        if want_depth:
-            frame.depth = np.where(empty, np.float32(0), z).astype(np.float32)
-        if want_seg:
+        """Decode the id-colour image (H, W, 3) and / or the raw depth buffer (H, W) into ``frame``."""
+        empty = np.zeros(cam.size[::-1], dtype=bool)
+        z = None
+        if zbuf is not None:
+            z = self._metric_depth(zbuf)
+            # The cleared depth buffer reads back as far only to the 24-bit depth resolution there
+            # (399.94 m for far = 400 m): the last 0.1 % before the far plane counts as nothing.
+            empty |= z >= min(self._far * FAR_EMPTY_FRACTION, cam.far_m)
+        if ids is not None:
+            # Segment ids: colour = segid + 1 (0 = background); each maps to a geom id (−1: not a geom).
+            i32 = ids.astype(np.int32)
+            seg = i32[..., 0] | (i32[..., 1] << 8) | (i32[..., 2] << 16)
+            n = scn.ngeom
+            lut = np.full(n + 2, -1, dtype=np.int32)
+            for i in range(n):
+                g = scn.geoms[i]
+                if g.segid >= 0 and g.objtype == mujoco.mjtObj.mjOBJ_GEOM:
+                    lut[g.segid + 1] = g.objid
+            geom = lut[np.clip(seg, 0, n + 1)]
+            empty |= geom < 0
             geom = np.where(empty, -1, geom).astype(np.int32)
             valid = geom >= 0
             gi = np.where(valid, geom, 0)
             frame.geom = geom
             frame.sim_class = np.where(valid, self.compiled.geom_class[gi], 0).astype(np.int16)
             frame.instance = np.where(valid, self.compiled.geom_instance[gi], 0).astype(np.int32)
+        if want_depth and z is not None:
+            frame.depth = np.where(empty, np.float32(0), z).astype(np.float32)

@@ -153,6 +153,10 @@ def test_partial_outputs_and_no_posing(nuscenes_small):
         )
         g = rr.render(data, "CAM_BACK", 0.5, depth=False, rgb=False)
         assert g.depth is None and g.geom is not None
+        full = rr.render(data, "CAM_BACK", 0.5)
+        np.testing.assert_array_equal(f.depth, full.depth)  # sky is 0 without the id pass too
+        np.testing.assert_array_equal(g.geom, full.geom)
+        assert (full.depth == 0).any() and (full.depth > 0).any()
         with pytest.raises(camera.CameraError, match="not in rig"):
             rr.render(data, "NOPE", 0.0)
 
