@@ -29,7 +29,7 @@ class VerifyReport:
     fmt: str
     problems: list[str] = field(default_factory=list)
     counts: dict[str, int] = field(default_factory=dict)
-    consistency: dict[str, dict[str, float]] = field(default_factory=dict)
+    consistency: dict[str, dict] = field(default_factory=dict)
 
     @property
     def ok(self) -> bool:
@@ -43,9 +43,10 @@ class VerifyReport:
         lines.append("  " + ", ".join(f"{k} {v}" for k, v in self.counts.items()))
         for name, s in self.consistency.items():
             lines.append(
-                f"  consistency {name}: {s['points']:.0f} points checked, depth median |err| "
-                f"{100 * s['median_abs_m']:.2f} cm, p99 rel err {100 * s['p99_rel']:.2f} %, "
-                f"class agreement {100 * s['class_agreement']:.2f} %"
+                f"  consistency {name}: {s['n_compared']} points compared of {s['n_visible']} visible, depth "
+                f"median |err| {100 * s['median_abs_depth_error_m']:.2f} cm, p99 rel err "
+                f"{100 * s['p99_rel_depth_error']:.2f} %, class agreement "
+                f"{100 * s['class_agreement']:.2f} %, visibility violations {s['visibility_violations']}"
             )
         if self.ok:
             lines.append("  OK: integrity checks passed")
@@ -214,9 +215,9 @@ def verify_nuscenes(root: Path, consistency: bool = True, max_samples: int | Non
     return report
 
 
-def nuscenes_consistency(root: Path, max_samples: int | None = None) -> dict[str, dict[str, float]]:
+def nuscenes_consistency(root: Path, max_samples: int | None = None) -> dict[str, dict]:
     """Per-camera and overall projection-consistency figures of the stored keyframes."""
-    from .consistency import consistency_stats, summarize
+    from .consistency import consistency_stats, merge_stats
     from .formats.io import read_depth_png
     from .formats.nuscenes import NuScenesReader
 
@@ -234,18 +235,12 @@ def nuscenes_consistency(root: Path, max_samples: int | None = None) -> dict[str
             depth = read_depth_png(sim_dir / f"{stem}_depth.png")
             cls = np.asarray(Image.open(sim_dir / f"{stem}_class.png"), dtype=np.int64)
             stats = consistency_stats(
-                lidar.points,
-                lidar.labels,
-                depth,
-                cls,
-                view.K,
-                view.T_cam_from_lidar(lidar),
-                depth_quantum=1 / 256,
+                lidar.points, lidar.labels, depth, cls, view.K, view.T_cam_from_lidar(lidar), keep_arrays=True
             )
             per_camera[view.channel].append(stats)
-    out = {ch: summarize(s) for ch, s in sorted(per_camera.items())}
+    out = {ch: merge_stats(s) for ch, s in sorted(per_camera.items())}
     if per_camera:
-        out["all cameras"] = summarize([s for v in per_camera.values() for s in v])
+        out["all cameras"] = merge_stats([s for v in per_camera.values() for s in v])
     return out
 
 
