@@ -154,6 +154,17 @@ def test_teacher_is_frozen_and_deterministic_init() -> None:
         assert torch.equal(p, q), name
 
 
+def test_config_round_trip() -> None:
+    cfg = TolidConfig.tiny(num_classes=3)
+    data = cfg.to_dict()
+    assert data["grids"] == {"fov_min": (-8.0, -8.0, -2.0), "fov_max": (8.0, 8.0, 2.0), "grid": (16, 16, 4)}
+    data["grids"] = {k: list(v) for k, v in data["grids"].items()}  # as YAML gives it
+    assert TolidConfig.from_dict(data) == cfg
+    with pytest.raises(ValueError, match="unknown TolidConfig fields"):
+        TolidConfig.from_dict({"wi_dpth": 3})
+    assert TolidConfig.paper().grid_hw == (37, 37) and TolidConfig.tiny().grid_hw == (4, 4)
+
+
 def test_parameter_counts() -> None:
     with torch.device("meta"):
         paper = TolidModel(TolidConfig.paper())

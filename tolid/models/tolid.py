@@ -20,7 +20,8 @@ and :class:`~tolid.models.frustum.FrustumIndex` holds the incidences between the
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field, fields
+from typing import Any
 
 import torch
 from torch import Tensor, nn
@@ -92,6 +93,24 @@ class TolidConfig:
         }
         base.update(overrides)
         return cls(**base)  # type: ignore[arg-type]
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> TolidConfig:
+        """From a plain mapping (e.g. YAML); ``grids`` may be a mapping of :class:`WaffleIronGrids` fields.
+        Unknown keys raise ``ValueError``."""
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"unknown TolidConfig fields: {unknown}")
+        values = dict(data)
+        grids = values.get("grids")
+        if isinstance(grids, dict):
+            values["grids"] = WaffleIronGrids(**{k: tuple(v) for k, v in grids.items()})
+        return cls(**values)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain mapping, inverse of :meth:`from_dict`."""
+        return asdict(self)
 
     @property
     def grid_hw(self) -> tuple[int, int]:
