@@ -1,0 +1,157 @@
+"""Ray-casting backends: tessellation, the backend switch, and Embree/MuJoCo agreement."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+import trimesh
+
+from tolid_sim.errors import UserError
+from tolid_sim.lidar import (
+    BackendUnavailable,
+    default_backend,
+    embree_available,
+    make_backend,
+    meshes,
+    simulate_sweep,
+)
+from tolid_sim.lidar.testing import TINY_EGO, make_lidar, street_scene
+from tolid_sim.scene import core
+
+RANGE_TOL_M = 0.01
+"""Stated Embree/MuJoCo range agreement on hits of the same geom away from grazing incidence: the
+tessellation sag (meshes.MAX_SAG_M, capped at MAX_SEGMENTS) over cos(incidence), plus float32."""
+
+needs_embree = pytest.mark.skipif(not embree_available(), reason="embreex not installed")
+
+
+@pytest.fixture(scope="module")
+def street() -> core.CompiledScene:
+    return street_scene(n_agents=6, seed=3)
+
+
+def test_unknown_backend_is_a_user_error(street: core.CompiledScene) -> None:
+    with pytest.raises(BackendUnavailable, match="unknown LiDAR backend 'optix'") as err:
+        make_backend("optix", street)
+    assert isinstance(err.value, UserError) and "\n" not in str(err.value)
+
+
+def test_default_backend() -> None:
+    assert default_backend() == ("embree" if embree_available() else "mujoco")
+
+
+@pytest.mark.parametrize(
+    "tri",
+    [
+        meshes._unit_sphere(24),
+        meshes._cylinder(0.5, 1.0, 24),
+        meshes._capsule(0.4, 0.8, 24),
+        meshes._box(1, 2, 3),
+    ],
+)
+def test_primitive_tessellations_are_closed(tri: tuple[np.ndarray, np.ndarray]) -> None:
+    m = trimesh.Trimesh(*tri, process=True)
+    assert m.is_watertight and m.is_winding_consistent and m.volume > 0
+
+
+def test_sphere_sag_bound() -> None:
+    r = 0.5
+    n = meshes._segments(r)
+    v, f = meshes._unit_sphere(n)
+    centroids = (v[f].mean(axis=1)) * r
+    sag = r - np.linalg.norm(centroids, axis=1).min()
+    assert sag <= 2 * meshes.MAX_SAG_M
+
+
+def _random_rays(n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    o = np.column_stack([rng.uniform(-50, 50, n), rng.uniform(-3, 3, n), rng.uniform(0.5, 3.0, n)])
+    d = rng.normal(size=(n, 3))
+    d[:, 2] = -np.abs(d[:, 2]) * 0.3
+    return o, d / np.linalg.norm(d, axis=1, keepdims=True)
+
+
+@needs_embree
+def test_generic_cast_agreement(street: core.CompiledScene) -> None:
+    data = street.new_data(0.7)
+    rng = np.random.default_rng(0)
+    o, d = _random_rays(4000, rng)
+    res = {}
+    for name in ("mujoco", "embree"):
+        b = make_backend(name, street, threads=1)
+        b.update(data)
+        res[name] = b.cast(o, d, max_range=150.0)
+    m, e = res["mujoco"], res["embree"]
+    assert np.mean(m.hit == e.hit) > 0.998
+    same = m.hit & e.hit & (m.geom == e.geom)
+    assert same.sum() > 0.99 * (m.hit & e.hit).sum()
+    cos = np.abs(np.einsum("ij,ij->i", m.normal, d))
+    ok = same & (cos > 0.2)
+    assert np.quantile(np.abs(m.dist[ok] - e.dist[ok]), 0.999) < RANGE_TOL_M
+    cos_e = np.abs(np.einsum("ij,ij->i", e.normal, d))
+    flat = np.isin(
+        street.model.geom_type[np.maximum(m.geom, 0)],
+        [mujoco.mjtGeom.mjGEOM_BOX, mujoco.mjtGeom.mjGEOM_PLANE],
+    )
+    np.testing.assert_allclose(cos_e[ok & flat], cos[ok & flat], atol=1e-4)  # exact faces
+    # Curved primitives: Embree's facet normals lean by at most half a facet angle (pi / MIN_SEGMENTS).
+    np.testing.assert_allclose(cos_e[ok], cos[ok], atol=np.sin(np.pi / meshes.MIN_SEGMENTS) + 1e-3)
+
+
+@needs_embree
+def test_sweep_agreement_and_threads(street: core.CompiledScene) -> None:
+    lidar = make_lidar(32, 720, elevation=(-25.0, 5.0), height=2.0)
+    out = {}
+    for name, threads in (("mujoco", 2), ("embree", 1), ("embree", 2)):
+        b = make_backend(name, street, threads=threads)
+        out[name, threads] = simulate_sweep(
+            street, street.new_data(), lidar, 1.3, np.random.default_rng(5), b
+        )
+    e1, e2, m = out["embree", 1], out["embree", 2], out["mujoco", 2]
+    for f in ("points", "ring", "column", "geom", "intensity"):
+        np.testing.assert_array_equal(getattr(e1, f), getattr(e2, f))
+    key_m = m.column.astype(np.int64) * 64 + m.ring
+    key_e = e1.column.astype(np.int64) * 64 + e1.ring
+    common, im, ie = np.intersect1d(key_m, key_e, return_indices=True)
+    assert len(common) > 0.998 * max(len(m), len(e1))
+    same = m.geom[im] == e1.geom[ie]
+    assert same.mean() > 0.995
+    err = np.abs(m.range_m[im][same] - e1.range_m[ie][same])
+    assert np.quantile(err, 0.99) < RANGE_TOL_M
+    assert m.n_ego == e1.n_ego
+
+
+@needs_embree
+def test_hfield_matches_mujoco() -> None:
+    spec = core.new_spec("hf")
+    rng = np.random.default_rng(1)
+    nrow, ncol = 9, 13
+    spec.add_hfield(
+        name="terrain", size=[20, 12, 3, 1], nrow=nrow, ncol=ncol, userdata=rng.random(nrow * ncol).tolist()
+    )
+    g = spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_HFIELD, hfieldname="terrain", pos=[1, 2, 0])
+    core.label_geom(g, "terrain", 0, 0.3)
+    core.add_ego_body(spec, *TINY_EGO)
+    c = core.Scene(mjspec=spec, ego_trajectory=core.StaticTrajectory(np.eye(4))).compile()
+    n = 5000
+    o = np.column_stack([rng.uniform(-25, 25, n), rng.uniform(-15, 15, n), np.full(n, 8.0)])
+    d = np.column_stack([rng.normal(0, 0.3, n), rng.normal(0, 0.3, n), -np.ones(n)])
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    res = [make_backend(name, c, threads=1).cast(o, d) for name in ("mujoco", "embree")]
+    np.testing.assert_array_equal(res[0].hit, res[1].hit)
+    both = res[0].hit
+    np.testing.assert_allclose(res[0].dist[both], res[1].dist[both], atol=2e-4)
+
+
+@needs_embree
+def test_invisible_geoms_skipped_like_mujoco() -> None:
+    spec = core.new_spec("alpha")
+    g = spec.worldbody.add_geom(
+        type=mujoco.mjtGeom.mjGEOM_BOX, size=[1, 1, 1], pos=[5, 0, 1], rgba=[1, 1, 1, 0]
+    )
+    core.label_geom(g, "wall")
+    core.add_ego_body(spec, *TINY_EGO)
+    c = core.Scene(mjspec=spec, ego_trajectory=core.StaticTrajectory(np.eye(4))).compile()
+    o, d = np.array([[0.0, 0.0, 1.0]]), np.array([[1.0, 0.0, 0.0]])
+    for name in ("mujoco", "embree"):
+        assert not make_backend(name, c, threads=1).cast(o, d).hit[0]

@@ -1,0 +1,66 @@
+"""Choosing a ray-casting backend: ``embree`` (default where embreex is installed) or ``mujoco``."""
+
+from __future__ import annotations
+
+import os
+import weakref
+
+from ..scene.core import CompiledScene
+from .errors import BackendUnavailable
+from .rays import RayCaster
+
+BACKENDS = ("embree", "mujoco")
+
+
+def embree_available() -> bool:
+    from .embree_backend import HAVE_EMBREE
+
+    return HAVE_EMBREE
+
+
+def default_backend() -> str:
+    """``embree`` where embreex imports, else ``mujoco``."""
+    return "embree" if embree_available() else "mujoco"
+
+
+def default_threads() -> int:
+    """Threads used when none are asked for: every core this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def make_backend(name: str | None, compiled_scene: CompiledScene, threads: int | None = None) -> RayCaster:
+    """A prepared :class:`RayCaster` named ``name`` (None: :func:`default_backend`) over ``compiled_scene``,
+    tracing with ``threads`` threads (None: :func:`default_threads`)."""
+    name = default_backend() if name is None else str(name).strip().lower()
+    threads = default_threads() if threads is None else int(threads)
+    if name == "embree":
+        from .embree_backend import EmbreeBackend
+
+        backend: RayCaster = EmbreeBackend(threads)
+    elif name == "mujoco":
+        from .mujoco_backend import MujocoBackend
+
+        backend = MujocoBackend(threads)
+    else:
+        raise BackendUnavailable(f"unknown LiDAR backend {name!r}; choose one of {', '.join(BACKENDS)}")
+    backend.prepare(compiled_scene)
+    return backend
+
+
+_CACHE: weakref.WeakKeyDictionary[CompiledScene, dict[tuple[str, int], RayCaster]] = (
+    weakref.WeakKeyDictionary()
+)
+
+
+def cached_backend(name: str | None, compiled_scene: CompiledScene, threads: int | None = None) -> RayCaster:
+    """Like :func:`make_backend` but prepared once per compiled scene, name and thread count."""
+    name = default_backend() if name is None else str(name).strip().lower()
+    threads = default_threads() if threads is None else int(threads)
+    per_scene = _CACHE.setdefault(compiled_scene, {})
+    key = (name, threads)
+    if key not in per_scene:
+        per_scene[key] = make_backend(name, compiled_scene, threads)
+    return per_scene[key]

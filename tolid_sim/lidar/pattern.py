@@ -1,0 +1,131 @@
+"""Beam patterns as arrays: channel elevations, column azimuths, firing times, divergence sub-rays.
+
+Sensor frame: x forward, y left, z up (as mounted). A ray of channel j in column k has azimuth
+``column_azimuth[k] + azimuth_offset[j]`` (counter-clockwise from +x) and elevation ``elevation[j]``.
+Columns are in firing order; column k fires at ``column_time[k] = k · period / n_columns`` seconds
+after the sweep start and channel j a further ``time_offset[j]`` later.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+from pydantic import ValidationError
+
+from ..spec import LidarSpec
+from .errors import LidarError
+
+GOLDEN_ANGLE = math.pi * (3.0 - math.sqrt(5.0))
+
+
+@dataclass(frozen=True, eq=False)
+class BeamPattern:
+    """The fixed geometry and timing of one LiDAR's sweep (all angles in radians, times in seconds).
+
+    ``subray_offset (n_subrays, 2)`` holds (horizontal, vertical) angular offsets of the divergence
+    sub-rays from the beam centre; a single sub-ray is the beam centre itself.
+    """
+
+    elevation: np.ndarray  # (J,) ring order
+    azimuth_offset: np.ndarray  # (J,)
+    time_offset: np.ndarray  # (J,)
+    column_azimuth: np.ndarray  # (C,) firing order
+    column_time: np.ndarray  # (C,) from the sweep start
+    period: float
+    subray_offset: np.ndarray  # (n_subrays, 2)
+
+    @property
+    def n_channels(self) -> int:
+        return int(self.elevation.shape[0])
+
+    @property
+    def n_columns(self) -> int:
+        return int(self.column_azimuth.shape[0])
+
+    @property
+    def n_subrays(self) -> int:
+        return int(self.subray_offset.shape[0])
+
+    @property
+    def rays_per_column(self) -> int:
+        """Rays cast per column: channels × divergence sub-rays (M)."""
+        return self.n_channels * self.n_subrays
+
+    def ray_angles(self) -> tuple[np.ndarray, np.ndarray]:
+        """(azimuth offset (M,), elevation (M,)) of every cast ray of a column, channel-major
+        (ray m = channel m // n_subrays, sub-ray m % n_subrays)."""
+        cos_el = np.maximum(np.cos(self.elevation), 1e-3)
+        d_h, d_v = self.subray_offset[:, 0], self.subray_offset[:, 1]
+        az = self.azimuth_offset[:, None] + d_h[None, :] / cos_el[:, None]
+        el = np.clip(self.elevation[:, None] + d_v[None, :], -math.pi / 2, math.pi / 2)
+        return az.ravel(), el.ravel()
+
+    def directions(self, subrays: bool = True) -> np.ndarray:
+        """(C, M, 3) unit ray directions in the sensor frame (M = channels × sub-rays, or channels
+        when ``subrays`` is False: the nominal beam centres)."""
+        if subrays:
+            az_off, el = self.ray_angles()
+        else:
+            az_off, el = self.azimuth_offset, self.elevation
+        az = self.column_azimuth[:, None] + az_off[None, :]
+        cos_el = np.cos(el)[None, :]
+        return np.stack(
+            [cos_el * np.cos(az), cos_el * np.sin(az), np.broadcast_to(np.sin(el), az.shape)], axis=-1
+        )
+
+
+def _subrays(lidar: LidarSpec) -> np.ndarray:
+    div = lidar.divergence
+    if div is None or div.subrays == 1:
+        return np.zeros((1, 2))
+    n = div.subrays
+    i = np.arange(n)
+    rho = np.sqrt((i + 0.5) / n)  # Vogel spiral: even cover of the elliptic footprint
+    phi = i * GOLDEN_ANGLE
+    half_h, half_v = div.horizontal_mrad * 5e-4, div.vertical_mrad * 5e-4  # full angle (mrad) -> half (rad)
+    return np.stack([half_h * rho * np.cos(phi), half_v * rho * np.sin(phi)], axis=1)
+
+
+def beam_pattern(lidar: LidarSpec) -> BeamPattern:
+    """The :class:`BeamPattern` of ``lidar`` (cached per spec)."""
+    return _cached_pattern(lidar.model_dump_json())
+
+
+@lru_cache(maxsize=32)
+def _cached_pattern(spec_json: str) -> BeamPattern:
+    lidar = LidarSpec.model_validate_json(spec_json)
+    return _build(lidar)
+
+
+def _build(lidar: LidarSpec) -> BeamPattern:
+    n_cols = lidar.azimuth.n_columns
+    n_ch = lidar.beams.count
+    if n_cols < 1 or n_ch < 1:
+        raise LidarError(
+            f"LiDAR {lidar.name!r}: the pattern has {n_ch} channels x {n_cols} columns; "
+            "give azimuth.columns >= 1 (or a resolution_deg below fov_deg) and at least one beam"
+        )
+    period = 1.0 / lidar.rate_hz
+    pattern = BeamPattern(
+        elevation=lidar.beams.elevations(),
+        azimuth_offset=lidar.beams.azimuth_offsets(),
+        time_offset=lidar.beams.time_offsets(),
+        column_azimuth=lidar.azimuth.angles(),
+        column_time=np.arange(n_cols) * (period / n_cols),
+        period=period,
+        subray_offset=_subrays(lidar),
+    )
+    for arr in (pattern.elevation, pattern.azimuth_offset, pattern.column_azimuth, pattern.subray_offset):
+        arr.setflags(write=False)
+    return pattern
+
+
+def pattern_of(lidar: LidarSpec) -> BeamPattern:
+    """Like :func:`beam_pattern` but also for specs built without validation (``model_construct``)."""
+    try:
+        return beam_pattern(lidar)
+    except ValidationError:  # an unvalidated spec that does not pass validation again
+        return _build(lidar)

@@ -1,0 +1,107 @@
+"""The data exchanged with ray-casting backends: ray hits and one sweep's rays, column by column."""
+
+from __future__ import annotations
+
+from collections.abc import Hashable
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+import mujoco
+import numpy as np
+
+from ..scene.core import CompiledScene
+
+
+@dataclass(frozen=True)
+class RayHits:
+    """First hits of R rays (world frame): ``dist (R,) float64`` metres along the unit ray (``inf`` on a
+    miss), ``geom (R,) int32`` geom id (-1 on a miss), ``normal (R, 3) float32`` unit surface normal
+    (zeros on a miss)."""
+
+    dist: np.ndarray
+    geom: np.ndarray
+    normal: np.ndarray
+
+    @property
+    def hit(self) -> np.ndarray:
+        return self.geom >= 0
+
+
+@dataclass(frozen=True)
+class SweepRays:
+    """One sweep's rays: C columns of M rays, column k cast from its own sensor pose.
+
+    ``T_world_from_sensor (C, 4, 4)``: sensor pose at each column's firing time.
+    ``dirs_sensor (C, M, 3)`` and ``dirs_world (C, M, 3)``: unit directions (float64).
+    ``column_azimuth (C,)``, ``ray_azimuth_offset (M,)``, ``ray_elevation (M,)``: the same directions
+    as angles in the sensor frame (ray (k, m) has azimuth column_azimuth[k] + ray_azimuth_offset[m]);
+    backends use them to cull moving bodies.
+    ``column_slice (C,) int``: index of the time slice whose agent poses column k sees;
+    ``mocap_T (S, n_mocap, 4, 4)``: every mocap body's pose at each slice.
+    ``T_ego_from_sensor (4, 4)``: the mount; the ego body is rigid to the sensor and is tested in the
+    sensor's own frame, so its result depends only on ``key`` (a hashable of pattern and mount).
+    ``max_range``: hits farther than this (m) are reported as misses.
+    """
+
+    T_world_from_sensor: np.ndarray
+    dirs_sensor: np.ndarray
+    dirs_world: np.ndarray
+    column_azimuth: np.ndarray
+    ray_azimuth_offset: np.ndarray
+    ray_elevation: np.ndarray
+    column_slice: np.ndarray
+    mocap_T: np.ndarray
+    T_ego_from_sensor: np.ndarray
+    max_range: float
+    key: Hashable
+
+    @property
+    def n_columns(self) -> int:
+        return int(self.dirs_world.shape[0])
+
+    @property
+    def rays_per_column(self) -> int:
+        return int(self.dirs_world.shape[1])
+
+
+@dataclass(frozen=True)
+class SweepHits:
+    """Per-ray results of a sweep, shaped (C, M): the first hit on anything but the ego
+    (``dist``, ``geom``, ``normal`` (C, M, 3) world frame, as :class:`RayHits`) and ``ego_dist``, the
+    distance at which the ray meets the ego vehicle's own body (``inf`` if never)."""
+
+    dist: np.ndarray
+    geom: np.ndarray
+    normal: np.ndarray
+    ego_dist: np.ndarray
+
+
+@runtime_checkable
+class RayCaster(Protocol):
+    """A ray-casting backend over one compiled scene."""
+
+    name: str
+    threads: int
+
+    def prepare(self, compiled: CompiledScene) -> None:
+        """Build everything static (acceleration structures) for ``compiled``."""
+        ...
+
+    def update(self, data: mujoco.MjData) -> None:
+        """Take the poses of the moving geoms from ``data`` (after ``compiled.set_time``) for :meth:`cast`."""
+        ...
+
+    def cast(self, origins: np.ndarray, dirs: np.ndarray, max_range: float = np.inf) -> RayHits:
+        """First hits of rays ``origins (R, 3)`` + t · ``dirs (R, 3)`` (unit, world frame) against the
+        scene as posed by the last :meth:`update`, the ego body included."""
+        ...
+
+    def cast_sweep(self, rays: SweepRays) -> SweepHits:
+        """All rays of a (rolling) sweep, each column against the agents at its slice's poses."""
+        ...
+
+
+def normalise_rows(v: np.ndarray) -> np.ndarray:
+    """Rows of ``v`` scaled to unit length (zero rows stay zero)."""
+    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    return np.divide(v, n, out=np.zeros_like(v), where=n > 0)

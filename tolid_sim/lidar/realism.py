@@ -1,0 +1,90 @@
+"""Sensor realism, vectorised over all returns of a sweep: range noise, intensity, ray drop.
+
+All functions take arrays of one shape (any) and return arrays of that shape; nothing here draws random
+numbers except through the ``rng`` passed in, so the same seed gives the same sweep.
+
+Models (parameters from :mod:`tolid_sim.spec`):
+
+- noise: measured range = true range + N(0, ``range_std_m``²), along the ray;
+- intensity (``carla``): I = exp(−a·d); (``physical``): I = ρ·|cos θ|·exp(−2a·d), ρ the material
+  reflectivity, θ the incidence angle, a the atmospheric attenuation; both in [0, 1] before ``scale``;
+- drop (``carla``, CARLA ``sensor.lidar.ray_cast`` semantics): a return is dropped with probability
+  ``general_rate``; a survivor with I < ``intensity_limit`` is kept with probability α·I + β,
+  α = ``zero_intensity`` / ``intensity_limit``, β = 1 − ``zero_intensity``. I is this sweep's intensity
+  in [0, 1]; with ``intensity.model = carla`` that is exactly CARLA's;
+- drop (``physical``): received-power SNR = ρ·|cos θ|·exp(−2a·d) / d²; a return survives with
+  probability (1 − ``general_rate``) · σ((ln SNR − ln ``snr_threshold``) / ``softness``), σ the logistic.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..spec import Drop, Intensity
+
+
+def add_range_noise(dist: np.ndarray, std: float, rng: np.random.Generator) -> np.ndarray:
+    """``dist`` plus Gaussian noise of standard deviation ``std`` metres (returned as a new array)."""
+    if std <= 0:
+        return dist.astype(np.float64, copy=True)
+    return dist + std * rng.standard_normal(dist.shape)
+
+
+def unit_intensity(
+    model: Intensity, dist: np.ndarray, cos_incidence: np.ndarray, reflectivity: np.ndarray
+) -> np.ndarray:
+    """Return intensity in [0, 1] (multiply by ``model.scale`` for the stored value)."""
+    a = model.atmosphere_attenuation
+    if model.model == "carla":
+        out = np.exp(-a * dist)
+    else:
+        out = np.clip(reflectivity, 0.0, 1.0) * np.abs(cos_incidence) * np.exp(-2.0 * a * dist)
+    return np.clip(out, 0.0, 1.0)
+
+
+def snr(
+    dist: np.ndarray, cos_incidence: np.ndarray, reflectivity: np.ndarray, attenuation: float
+) -> np.ndarray:
+    """Relative received power ρ·|cos θ|·exp(−2a·d)/d² of the physical drop model."""
+    d = np.maximum(dist, 1e-6)
+    return np.clip(reflectivity, 0.0, 1.0) * np.abs(cos_incidence) * np.exp(-2.0 * attenuation * d) / d**2
+
+
+def keep_probability(
+    drop: Drop,
+    intensity: np.ndarray,
+    dist: np.ndarray,
+    cos_incidence: np.ndarray,
+    reflectivity: np.ndarray,
+    attenuation: float,
+) -> np.ndarray:
+    """Probability in [0, 1] that each return survives the drop model (1 everywhere for ``none``)."""
+    if drop.model == "none":
+        return np.ones(np.shape(dist))
+    base = 1.0 - drop.general_rate
+    if drop.model == "carla":
+        alpha = drop.zero_intensity / drop.intensity_limit if drop.intensity_limit > 0 else 0.0
+        beta = 1.0 - drop.zero_intensity
+        p = np.where(intensity < drop.intensity_limit, np.clip(alpha * intensity + beta, 0.0, 1.0), 1.0)
+        return base * p
+    x = (
+        np.log(np.maximum(snr(dist, cos_incidence, reflectivity, attenuation), 1e-300))
+        - np.log(drop.snr_threshold)
+    ) / drop.softness
+    return base / (1.0 + np.exp(-np.clip(x, -60.0, 60.0)))
+
+
+def sample_keep(
+    drop: Drop,
+    intensity: np.ndarray,
+    dist: np.ndarray,
+    cos_incidence: np.ndarray,
+    reflectivity: np.ndarray,
+    attenuation: float,
+    rng: np.random.Generator,
+) -> np.ndarray:
+    """Boolean mask of returns kept by the drop model (one uniform draw per return)."""
+    if drop.model == "none":
+        return np.ones(np.shape(dist), dtype=bool)
+    u = rng.random(np.shape(dist))
+    return u < keep_probability(drop, intensity, dist, cos_incidence, reflectivity, attenuation)

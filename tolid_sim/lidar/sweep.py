@@ -1,0 +1,261 @@
+"""One LiDAR sweep on a compiled scene: pattern → rolling ray cast → realism → labelled points.
+
+Timing. A sweep spans [t_end − 1/rate_hz, t_end]. With ``lidar.rolling`` column k fires at
+``t_start + k / (rate_hz · n_columns)`` and is cast from the sensor pose at that instant (exact for
+every column); channel j of the column is stamped a further ``time_offset[j]`` later (the pose is not
+re-evaluated inside a column: at 30 m/s the HDL-32E's 36 µs spread moves the sensor 1 mm). Agents are
+posed per *time slice*: ``slices`` contiguous groups of columns share the agent poses at the middle
+column's time. The default, one slice per column, is exact; fewer slices displace an agent moving at
+speed v by at most v · (1/rate_hz) / (2 · slices) (tested). Without ``rolling`` every column fires at
+t_end from one pose.
+
+Frames. Points are in the LiDAR frame at t_end (``motion_compensated``, as nuScenes stores them) or,
+raw, each in the LiDAR frame at its own firing instant.
+
+Realism (each switchable in the spec): divergence sub-rays (nearest return wins; the point lies along
+the beam centre), Gaussian range noise, min/max range, intensity, ray drop (:mod:`.realism`), and the
+ego vehicle's own body: a ray whose first hit is the ego returns nothing.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from .. import geometry
+from ..scene.core import CompiledScene
+from ..spec import LidarSpec
+from . import realism
+from .backends import cached_backend
+from .errors import LidarError
+from .pattern import BeamPattern, pattern_of
+from .poses import mocap_transforms
+from .rays import RayCaster, SweepRays
+
+
+@dataclass(frozen=True)
+class LidarSweep:
+    """The returns of one sweep (N points; every array finite).
+
+    ``points (N, 3) float32``: metres, LiDAR frame at ``t_end`` if ``motion_compensated`` else each
+    point in the LiDAR frame at its own firing time. ``intensity (N,) float32`` in [0, scale].
+    ``ring (N,) uint16``: channel index in spec order. ``column (N,) uint32``: column in firing order.
+    ``time (N,) float64``: firing time in seconds from ``t_start``. ``sim_class (N,) int16``,
+    ``instance (N,) int32``, ``geom (N,) int32``: labels of the surface hit. ``range_m (N,) float32``:
+    measured range (noise included). ``T_world_from_lidar_end (4, 4)``: the sensor pose at ``t_end``;
+    ``T_world_from_lidar_columns (C, 4, 4)``: its pose at each column's firing time.
+    Counters: ``n_rays`` beams fired (channels × columns), ``n_hits`` beams that met a surface other than
+    the ego, ``n_ego`` beams blocked by the ego body, ``n_out_of_range`` hits outside [min, max] range,
+    ``n_dropped`` returns removed by the drop model.
+    """
+
+    points: np.ndarray
+    intensity: np.ndarray
+    ring: np.ndarray
+    column: np.ndarray
+    time: np.ndarray
+    sim_class: np.ndarray
+    instance: np.ndarray
+    geom: np.ndarray
+    range_m: np.ndarray
+    t_start: float
+    t_end: float
+    T_world_from_lidar_end: np.ndarray
+    T_world_from_lidar_columns: np.ndarray
+    motion_compensated: bool
+    n_rays: int
+    n_hits: int
+    n_ego: int
+    n_out_of_range: int
+    n_dropped: int
+
+    def __len__(self) -> int:
+        return int(self.points.shape[0])
+
+    def points_world(self) -> np.ndarray:
+        """(N, 3) float64 points in the world frame (each at its firing time for raw sweeps)."""
+        p = self.points.astype(np.float64)
+        if self.motion_compensated:
+            return geometry.transform_points(self.T_world_from_lidar_end, p)
+        return geometry.transform_points(self.T_world_from_lidar_columns[self.column], p)
+
+
+def column_times(pattern: BeamPattern, lidar: LidarSpec, t_end: float) -> np.ndarray:
+    """(C,) absolute firing time of each column (seconds, scene clock)."""
+    t_start = t_end - pattern.period
+    if lidar.rolling:
+        return t_start + pattern.column_time
+    return np.full(pattern.n_columns, float(t_end))
+
+
+def slice_of_columns(n_columns: int, slices: int) -> np.ndarray:
+    """(C,) slice index of each column: ``slices`` contiguous, near-equal groups in firing order."""
+    slices = int(min(max(slices, 1), n_columns))
+    return (np.arange(n_columns) * slices) // n_columns
+
+
+def simulate_sweep(
+    compiled: CompiledScene,
+    data: mujoco.MjData,
+    lidar: LidarSpec,
+    t_end: float,
+    rng: np.random.Generator,
+    backend: RayCaster | str | None = None,
+    T_ego_from_lidar: np.ndarray | None = None,
+    *,
+    slices: int | None = None,
+    threads: int | None = None,
+) -> LidarSweep:
+    """Simulate the sweep of ``lidar`` ending at ``t_end`` on ``compiled`` (see the module docstring).
+
+    ``backend``: a prepared :class:`RayCaster`, a backend name, or None for the default (prepared once
+    per scene and reused). ``T_ego_from_lidar`` overrides the spec's mount. ``slices``: agent-pose time
+    slices of a rolling sweep (None: one per column, exact). ``threads``: tracing threads for a named
+    or default backend. ``data`` is read by no backend and left as it is (backends pose their own
+    ``MjData`` or geometry from the scene's trajectories); do not rely on its pose afterwards. Raises
+    :class:`LidarError` for an empty pattern; warns (and returns an empty sweep) when no ray returns.
+    """
+    pattern = pattern_of(lidar)
+    if pattern.n_columns * pattern.n_channels == 0:  # pragma: no cover - pattern_of raises first
+        raise LidarError(f"LiDAR {lidar.name!r} fires no rays")
+    caster = backend if isinstance(backend, RayCaster) else cached_backend(backend, compiled, threads)
+    T_el = lidar.T_ego_from_lidar() if T_ego_from_lidar is None else np.asarray(T_ego_from_lidar, float)
+    C, J, n_sub = pattern.n_columns, pattern.n_channels, pattern.n_subrays
+    t_end = float(t_end)
+    t_start = t_end - pattern.period
+
+    # Poses: the sensor at every column, the agents at every slice.
+    t_col = column_times(pattern, lidar, t_end)
+    T_ws = np.asarray(compiled.T_world_from_ego(t_col)).reshape(C, 4, 4) @ T_el
+    T_end = np.asarray(compiled.T_world_from_ego(t_end)).reshape(4, 4) @ T_el
+    n_slices = (C if slices is None else int(slices)) if lidar.rolling else 1
+    if n_slices < 1:
+        raise LidarError(f"slices must be >= 1 (got {slices})")
+    col_slice = slice_of_columns(C, n_slices)
+    n_slices = int(col_slice[-1]) + 1
+    s_ids = np.arange(n_slices)
+    mid = (np.searchsorted(col_slice, s_ids) + np.searchsorted(col_slice, s_ids, "right") - 1) // 2
+    mocap_T = mocap_transforms(compiled, t_col[mid])
+
+    dirs_s = _directions(lidar, pattern)  # (C, M, 3) sensor frame
+    dirs_w = np.matmul(dirs_s, T_ws[:, :3, :3].transpose(0, 2, 1).astype(np.float32))
+    az_off, el = pattern.ray_angles()
+    std = lidar.noise.range_std_m
+    rays = SweepRays(
+        T_world_from_sensor=T_ws,
+        dirs_sensor=dirs_s,
+        dirs_world=dirs_w,
+        column_azimuth=pattern.column_azimuth,
+        ray_azimuth_offset=az_off,
+        ray_elevation=el,
+        column_slice=col_slice,
+        mocap_T=mocap_T,
+        T_ego_from_sensor=T_el,
+        max_range=lidar.range_m.max + 6.0 * std + 1e-3,
+        key=(lidar.model_dump_json(), T_el.tobytes()),
+    )
+    hits = caster.cast_sweep(rays)
+
+    # Divergence: the nearest sub-ray wins (the ego counts as a surface).
+    dist = hits.dist.reshape(C, J, n_sub)
+    ego = hits.ego_dist.reshape(C, J, n_sub)
+    nearest = np.minimum(dist, ego)
+    if n_sub > 1:
+        win = np.argmin(nearest, axis=2)
+        pick = (np.arange(C)[:, None], np.arange(J)[None, :], win)
+        d, e = dist[pick], ego[pick]
+        geom = hits.geom.reshape(C, J, n_sub)[pick]
+        normal = hits.normal.reshape(C, J, n_sub, 3)[pick]
+        ray_w = dirs_w.reshape(C, J, n_sub, 3)[pick]
+    else:
+        d, e = dist[..., 0], ego[..., 0]
+        geom, normal, ray_w = hits.geom, hits.normal, dirs_w
+    blocked = np.isfinite(e) & (e <= d)
+    hit = (geom >= 0) & np.isfinite(d) & ~blocked
+    n_ego = int(blocked.sum())
+
+    # Realism on the full (C, J) grid, so draws do not depend on which rays hit.
+    measured = realism.add_range_noise(np.where(hit, d, 0.0), std, rng)
+    lo, hi = lidar.range_m.min, lidar.range_m.max
+    in_range = (measured >= lo) & (measured <= hi) & (measured > 0)
+    g = np.maximum(geom, 0)
+    refl = compiled.geom_reflectivity[g]
+    cos_inc = np.abs(
+        normal[..., 0] * ray_w[..., 0] + normal[..., 1] * ray_w[..., 1] + normal[..., 2] * ray_w[..., 2]
+    )
+    dist_for_model = np.maximum(measured, 0.0)
+    inten = realism.unit_intensity(lidar.intensity, dist_for_model, cos_inc, refl)
+    keep = realism.sample_keep(
+        lidar.drop, inten, dist_for_model, cos_inc, refl, lidar.intensity.atmosphere_attenuation, rng
+    )
+    valid = hit & in_range
+    final = valid & keep
+    idx = np.flatnonzero(final)
+    k, j = np.divmod(idx, J)
+
+    # Points along the nominal beam centres, then into the frame at t_end if asked.
+    centre = dirs_s if n_sub == 1 else _centre_directions(pattern)
+    r = measured.reshape(-1)[idx]
+    compensated = (not lidar.rolling) or lidar.motion_compensate
+    grid = centre * measured[..., None].astype(np.float32)  # (C, J, 3) column frames
+    if lidar.rolling and compensated:
+        T_rel = (geometry.invert_transform(T_end) @ T_ws).astype(np.float32)  # column -> end frame
+        grid = np.matmul(grid, T_rel[:, :3, :3].transpose(0, 2, 1)) + T_rel[:, None, :3, 3]
+    pts = grid.reshape(-1, 3)[idx]
+    if lidar.rolling:
+        times = pattern.column_time[k] + pattern.time_offset[j]
+    else:
+        times = np.full(idx.shape[0], pattern.period)
+    gi = geom.reshape(-1)[idx]
+    sweep = LidarSweep(
+        points=pts.astype(np.float32),
+        intensity=(inten.reshape(-1)[idx] * lidar.intensity.scale).astype(np.float32),
+        ring=j.astype(np.uint16),
+        column=k.astype(np.uint32),
+        time=times.astype(np.float64),
+        sim_class=compiled.geom_class[gi].astype(np.int16),
+        instance=compiled.geom_instance[gi].astype(np.int32),
+        geom=gi.astype(np.int32),
+        range_m=r.astype(np.float32),
+        t_start=t_start,
+        t_end=t_end,
+        T_world_from_lidar_end=T_end,
+        T_world_from_lidar_columns=T_ws,
+        motion_compensated=compensated,
+        n_rays=C * J,
+        n_hits=int(hit.sum()),
+        n_ego=n_ego,
+        n_out_of_range=int((hit & ~in_range).sum()),
+        n_dropped=int((valid & ~keep).sum()),
+    )
+    if len(sweep) == 0:
+        warnings.warn(
+            f"LiDAR {lidar.name!r}: no ray returned a point at t={t_end:g} s ({sweep.n_hits} hits, "
+            f"{n_ego} on the ego, {sweep.n_out_of_range} out of range); is the sensor inside a geom?",
+            RuntimeWarning,
+            stacklevel=2,
+        )
+    return sweep
+
+
+_DIR_CACHE: dict[tuple[str, bool], np.ndarray] = {}
+
+
+def _directions(lidar: LidarSpec, pattern: BeamPattern) -> np.ndarray:
+    """(C, M, 3) cast directions in the sensor frame (cached per spec)."""
+    key = (lidar.model_dump_json(), True)
+    out = _DIR_CACHE.get(key)
+    if out is None:
+        if len(_DIR_CACHE) > 16:
+            _DIR_CACHE.clear()
+        out = pattern.directions(subrays=True).astype(np.float32)
+        out.setflags(write=False)
+        _DIR_CACHE[key] = out
+    return out
+
+
+def _centre_directions(pattern: BeamPattern) -> np.ndarray:
+    return pattern.directions(subrays=False).astype(np.float32)
