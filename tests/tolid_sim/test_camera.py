@@ -263,3 +263,18 @@ def test_fov_helpers_consistent_with_spec():
     cam = load_rig("nuscenes").camera("CAM_BACK")
     fx, _, cx, _ = cam.pinhole()
     assert cam.hfov_deg == pytest.approx(math.degrees(math.atan2(cx + 0.5, fx) + math.atan2(1599.5 - cx, fx)))
+
+
+def test_multisampling_changes_rgb_only():
+    """Anti-aliased RGB never blends segment ids or depths: the id pass is exact at any quality."""
+    base = camera.scale_rig(load_rig("semantickitti"), 0.25)
+    out = {}
+    for quality in ("low", "medium"):
+        rig = base.model_copy(update={"render": base.render.model_copy(update={"quality": quality})})
+        compiled = camera.compile_for_rig(_street(), rig)
+        assert compiled.model.vis.quality.offsamples == camera.QUALITY[quality][0]
+        with camera.RigRenderer(compiled, rig) as rr:
+            out[quality] = rr.render(compiled.new_data(), "CAM2", 0.0)
+    np.testing.assert_array_equal(out["low"].geom, out["medium"].geom)
+    np.testing.assert_array_equal(out["low"].depth, out["medium"].depth)
+    assert not np.array_equal(out["low"].rgb, out["medium"].rgb)
