@@ -1,0 +1,139 @@
+"""Realism: noise and drop statistics match their parameters, intensity follows its model, divergence."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from tolid_sim.lidar import LidarSweep, embree_available, make_backend, simulate_sweep
+from tolid_sim.lidar.testing import TINY_EGO, GeomDef, make_lidar, make_scene, plane_scene
+
+BACKEND = "embree" if embree_available() else "mujoco"
+H = 2.0  # sensor height above the plane
+ELEV = (-30.0, -3.0)
+CH, COLS = 10, 720
+
+
+def _plane_sweep(seed: int = 0, reflectivity: float = 0.3, **extra: object) -> LidarSweep:
+    scene = plane_scene(reflectivity=reflectivity)
+    lidar = make_lidar(CH, COLS, elevation=ELEV, height=H, range_m={"min": 0.1, "max": 200.0}, **extra)
+    b = make_backend(BACKEND, scene, threads=1)
+    return simulate_sweep(scene, scene.new_data(), lidar, 1.0, np.random.default_rng(seed), b)
+
+
+def _true_range(ring: np.ndarray) -> np.ndarray:
+    elev = np.deg2rad(np.linspace(*ELEV, CH))
+    return H / np.sin(-elev[ring])
+
+
+def _cos_incidence(ring: np.ndarray) -> np.ndarray:
+    return np.sin(-np.deg2rad(np.linspace(*ELEV, CH))[ring])
+
+
+def test_gaussian_range_noise_statistics() -> None:
+    std = 0.05
+    s = _plane_sweep(noise={"range_std_m": std})
+    assert len(s) == CH * COLS
+    resid = s.range_m.astype(np.float64) - _true_range(s.ring)
+    n = len(resid)
+    assert abs(resid.mean()) < 4 * std / math.sqrt(n)
+    assert abs(resid.std() / std - 1) < 4 / math.sqrt(2 * n)
+    # Noise moves points along their ray: the direction is unchanged.
+    d = s.points / np.linalg.norm(s.points, axis=1, keepdims=True)
+    elev = np.deg2rad(np.linspace(*ELEV, CH))[s.ring]
+    np.testing.assert_allclose(np.arcsin(d[:, 2]), elev, atol=1e-5)
+
+
+def _assert_counts(s: LidarSweep, p_ring: np.ndarray) -> None:
+    """Per-ring and total kept counts within 4 sigma of a Binomial(COLS, p) per ring."""
+    counts = np.bincount(s.ring, minlength=CH)
+    expected, var = COLS * p_ring, COLS * p_ring * (1 - p_ring)
+    assert np.all(np.abs(counts - expected) <= 4 * np.sqrt(var) + 1e-9), (counts, expected)
+    assert abs(counts.sum() - expected.sum()) <= 4 * math.sqrt(var.sum())
+    assert s.n_dropped == s.n_hits - len(s)
+
+
+def test_carla_drop_statistics() -> None:
+    a, g, limit, zero = 0.004, 0.25, 0.99, 0.4
+    s = _plane_sweep(
+        seed=3,
+        intensity={"model": "carla", "atmosphere_attenuation": a, "scale": 1.0},
+        drop={"model": "carla", "general_rate": g, "intensity_limit": limit, "zero_intensity": zero},
+    )
+    intensity = np.exp(-a * _true_range(np.arange(CH)))
+    keep = np.where(intensity < limit, zero / limit * intensity + (1 - zero), 1.0)
+    _assert_counts(s, (1 - g) * keep)
+
+
+def test_physical_drop_statistics() -> None:
+    a, g, thr, soft, rho = 0.004, 0.05, 2e-3, 0.5, 0.3
+    s = _plane_sweep(
+        seed=4,
+        reflectivity=rho,
+        drop={"model": "physical", "general_rate": g, "snr_threshold": thr, "softness": soft},
+    )
+    d = _true_range(np.arange(CH))
+    snr = rho * _cos_incidence(np.arange(CH)) * np.exp(-2 * a * d) / d**2
+    p = (1 - g) / (1 + np.exp(-(np.log(snr) - np.log(thr)) / soft))
+    assert p.min() < 0.2 and p.max() > 0.8  # the threshold falls inside the ring span
+    _assert_counts(s, p)
+
+
+@pytest.mark.parametrize("model", ["physical", "carla"])
+def test_intensity_model(model: str) -> None:
+    a, scale = 0.01, 255.0
+    rho = 0.6
+    s = _plane_sweep(
+        reflectivity=rho, intensity={"model": model, "atmosphere_attenuation": a, "scale": scale}
+    )
+    d = _true_range(s.ring)
+    if model == "physical":
+        expected = scale * rho * _cos_incidence(s.ring) * np.exp(-2 * a * d)
+    else:
+        expected = scale * np.exp(-a * d)
+    np.testing.assert_allclose(s.intensity, expected, rtol=1e-4)
+    assert s.intensity.min() >= 0 and s.intensity.max() <= scale
+
+
+def test_reflectivity_scales_physical_intensity() -> None:
+    hi, lo = _plane_sweep(reflectivity=0.8), _plane_sweep(reflectivity=0.2)
+    np.testing.assert_allclose(hi.intensity, 4 * lo.intensity, rtol=1e-4)
+
+
+def test_min_max_range() -> None:
+    scene = make_scene(
+        [
+            GeomDef("box", (0.1, 30.0, 10.0), (20.0, 0.0, 5.0)),
+            GeomDef("box", (0.1, 30.0, 10.0), (-80.0, 0.0, 5.0)),
+        ],
+        ego_size=TINY_EGO,
+    )
+    lidar = make_lidar(4, 360, elevation=(-1.0, 1.0), range_m={"min": 1.0, "max": 50.0})
+    s = simulate_sweep(
+        scene, scene.new_data(), lidar, 1.0, np.random.default_rng(0), make_backend(BACKEND, scene, 1)
+    )
+    assert len(s) > 0 and s.range_m.min() >= 1.0 and s.range_m.max() <= 50.0
+    assert (s.points[:, 0] > 0).all()  # the far wall behind is out of range
+
+
+def test_divergence_nearest_return_wins() -> None:
+    pole = GeomDef("cylinder", (0.05, 5.0), (10.0, 0.0, 5.0), sim_class="pole", instance=9)
+    wall = GeomDef("box", (0.1, 30.0, 10.0), (30.0, 0.0, 5.0), sim_class="wall", instance=1)
+    scene = make_scene([pole, wall], ego_size=TINY_EGO)
+    b = make_backend(BACKEND, scene, threads=1)
+    counts = {}
+    for subrays in (1, 7):
+        lidar = make_lidar(
+            2, 400, fov_deg=20.0, elevation=(-0.5, 0.5), height=2.0,
+            divergence={"horizontal_mrad": 20.0, "vertical_mrad": 1.0, "subrays": subrays},
+        )  # fmt: skip
+        s = simulate_sweep(scene, scene.new_data(), lidar, 1.0, np.random.default_rng(0), b)
+        on_pole = s.instance == 9
+        counts[subrays] = on_pole.sum()
+        r = s.range_m[on_pole]  # the pole's surface lies 9.95 ... 10.0 m away
+        assert r.min() >= 9.95 - 0.003 and r.max() <= 10.0 + 1e-3
+        np.testing.assert_allclose(np.linalg.norm(s.points, axis=1), s.range_m, rtol=1e-5)
+    # 0.1 m pole at 10 m spans 10 mrad; ±10 mrad of divergence widens it by ~20 mrad of columns.
+    assert counts[7] > 2 * counts[1]
