@@ -514,30 +514,35 @@ class RigRenderer:
         want_depth: bool,
     ) -> None:
         """Decode the id-colour image (H, W, 3) and / or the raw depth buffer (H, W) into ``frame``."""
-        empty = np.zeros(cam.size[::-1], dtype=bool)
-        z = None
+        z = far_empty = None
         if zbuf is not None:
             z = self._metric_depth(zbuf)
             # The cleared depth buffer reads back as far only to the 24-bit depth resolution there
             # (399.94 m for far = 400 m): the last 0.1 % before the far plane counts as nothing.
-            empty |= z >= min(self._far * FAR_EMPTY_FRACTION, cam.far_m)
+            far_empty = z >= min(self._far * FAR_EMPTY_FRACTION, cam.far_m)
         if ids is not None:
             # Segment ids: colour = segid + 1 (0 = background); each maps to a geom id (−1: not a geom).
-            i32 = ids.astype(np.int32)
-            seg = i32[..., 0] | (i32[..., 1] << 8) | (i32[..., 2] << 16)
             n = scn.ngeom
+            seg = ids[..., 0].astype(np.int32)
+            seg |= ids[..., 1].astype(np.int32) << 8
+            if n + 1 >= 1 << 16:
+                seg |= ids[..., 2].astype(np.int32) << 16
             lut = np.full(n + 2, -1, dtype=np.int32)
             for i in range(n):
                 g = scn.geoms[i]
                 if g.segid >= 0 and g.objtype == mujoco.mjtObj.mjOBJ_GEOM:
                     lut[g.segid + 1] = g.objid
-            geom = lut[np.clip(seg, 0, n + 1)]
-            empty |= geom < 0
-            geom = np.where(empty, -1, geom).astype(np.int32)
-            valid = geom >= 0
-            gi = np.where(valid, geom, 0)
-            frame.geom = geom
-            frame.sim_class = np.where(valid, self.compiled.geom_class[gi], 0).astype(np.int16)
-            frame.instance = np.where(valid, self.compiled.geom_instance[gi], 0).astype(np.int32)
+            np.clip(seg, 0, n + 1, out=seg)
+            if far_empty is not None:
+                seg[far_empty] = 0
+            valid = lut >= 0
+            gi = np.where(valid, lut, 0)
+            frame.geom = lut[seg]
+            frame.sim_class = np.where(valid, self.compiled.geom_class[gi], 0).astype(np.int16)[seg]
+            frame.instance = np.where(valid, self.compiled.geom_instance[gi], 0).astype(np.int32)[seg]
+            no_surface = frame.geom < 0
+            far_empty = no_surface if far_empty is None else (far_empty | no_surface)
         if want_depth and z is not None:
-            frame.depth = np.where(empty, np.float32(0), z).astype(np.float32)
+            if far_empty is not None:
+                z[far_empty] = 0
+            frame.depth = z
