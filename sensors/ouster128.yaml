@@ -11,7 +11,7 @@ lidars:
     rate_hz: 10
     range_m: {min: 0.5, max: 120.0}
     noise: {range_std_m: 0.03}
-    drop: {model: physical, general_rate: 0.01, snr_threshold: 1.0e-4, softness: 0.5}
+    drop: {model: physical, general_rate: 0.01, snr_threshold: 1.0e-6, softness: 1.0}
     intensity: {model: physical, atmosphere_attenuation: 0.004, scale: 255.0}
     rolling: true
     motion_compensate: true

@@ -17,7 +17,7 @@ lidars:
     rate_hz: 10
     range_m: {min: 0.3, max: 200.0}
     noise: {range_std_m: 0.02}
-    drop: {model: physical, general_rate: 0.02, snr_threshold: 1.0e-4, softness: 0.5}
+    drop: {model: physical, general_rate: 0.02, snr_threshold: 1.0e-6, softness: 1.0}
     intensity: {model: physical, atmosphere_attenuation: 0.004, scale: 255.0}
     rolling: true
     motion_compensate: true

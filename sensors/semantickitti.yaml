@@ -20,7 +20,7 @@ lidars:
     range_m: {min: 1.5, max: 120.0}
     noise: {range_std_m: 0.02}
     divergence: {horizontal_mrad: 3.0, vertical_mrad: 1.5, subrays: 1}
-    drop: {model: physical, general_rate: 0.02, snr_threshold: 1.0e-4, softness: 0.5}
+    drop: {model: physical, general_rate: 0.02, snr_threshold: 1.0e-6, softness: 1.0}
     intensity: {model: physical, atmosphere_attenuation: 0.004, scale: 1.0}   # KITTI remission in [0, 1]
     rolling: true
     motion_compensate: true

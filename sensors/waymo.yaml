@@ -19,7 +19,7 @@ lidars:
     rate_hz: 10
     range_m: {min: 1.0, max: 75.0}   # Waymo Open truncates the top LiDAR at 75 m
     noise: {range_std_m: 0.02}
-    drop: {model: physical, general_rate: 0.01, snr_threshold: 1.0e-4, softness: 0.5}
+    drop: {model: physical, general_rate: 0.01, snr_threshold: 1.0e-6, softness: 1.0}
     intensity: {model: physical, atmosphere_attenuation: 0.004, scale: 1.0}
     rolling: true
     motion_compensate: true

@@ -225,8 +225,8 @@ class Drop(_Strict):
     general_rate: Probability = 0.0
     intensity_limit: Probability = 0.8
     zero_intensity: Probability = 0.4
-    snr_threshold: PositiveFloat = 1e-4
-    softness: PositiveFloat = 0.5
+    snr_threshold: PositiveFloat = 1e-6
+    softness: PositiveFloat = 1.0
 
 
 class Intensity(_Strict):
