@@ -1,0 +1,82 @@
+# Residential grid: one lane each way, grass verges with street trees, detached houses with gable
+# roofs, front hedges and side fences, parks with mounds, light traffic.
+name: suburban
+description: Residential blocks, 1+1 lanes, verges, houses with yards, fences and hedges
+extent: [280, 260]
+duration: 20.0
+roads:
+  layout: grid
+  block: [120, 95]
+  lanes_per_direction: 1
+  lane_width: 3.4
+  parking_width: 2.2
+  verge_width: 2.0
+  sidewalk_width: 1.8
+  curb_height: 0.13
+  crosswalks: true
+  markings: true
+  traffic_lights: false
+motion: {lateral_accel: 2.0, accel: 1.2, decel: 2.2}
+ego:
+  speed: [7.0, 10.0]
+lighting:
+  sun_azimuth_deg: [0, 360]
+  sun_elevation_deg: [20, 60]
+  sun_intensity: [0.6, 0.9]
+  ambient: [0.3, 0.42]
+  sky_top_rgb: [80, 135, 210]
+  sky_horizon_rgb: [215, 222, 235]
+palettes:
+  building: [[235, 228, 210], [210, 190, 160], [190, 200, 205], [230, 215, 190], [170, 150, 130], [245, 245, 240]]
+  roof: [[120, 60, 45], [70, 70, 78], [95, 75, 60], [140, 80, 55]]
+buildings:
+  frontage_fill: 0.75
+  height: {dist: normal, mean: 6.0, std: 1.0, low: 4.0, high: 9.0}
+  width: [9, 15]
+  depth: [8, 12]
+  setback: [5.0, 9.0]
+  gap: [4.0, 9.0]
+  roof: gable
+  towers_fill: 0.0
+structures:
+  fence_fill: 0.6
+  wall_fill: 0.15
+  construction_zones: 1
+  barrier_per_km: 0.5
+vegetation:
+  street_tree_per_km: 30
+  tree_per_ha: 14
+  bush_per_ha: 30
+  hedge_fill: 0.4
+  trunk_height: [1.8, 3.5]
+  canopy_radius: [1.5, 3.5]
+  conifer_fill: 0.3
+furniture:
+  street_light_per_km: 10
+  sign_per_km: 6
+  cone_per_km: 0.5
+ground:
+  lot_surface: terrain
+  park_fill: 0.25
+  plaza_fill: 0.0
+  parking_lot_fill: 0.0
+terrain:
+  margin: 70
+  relief: 9
+  wavelength: 80
+  park_relief: 2.0
+  resolution: 2.0
+road_users:
+  car: {moving_per_km: 4, parked_fill: 0.2}
+  truck: {moving_per_km: 0.4, parked_fill: 0.02}
+  bus: {moving_per_km: 0.3}
+  trailer: {moving_per_km: 0.0}
+  construction_vehicle: {parked_fill: 0.0}
+  motorcycle: {moving_per_km: 0.4}
+  bicycle: {moving_per_km: 0.8, parked_fill: 0.01}
+  pedestrian: {moving_per_km: 5, standing_per_km: 1.5}
+assets:
+  - file: assets/conifer.glb
+    class: vegetation
+    place: lot
+    per_ha: 2

@@ -1,0 +1,86 @@
+# Downtown block grid: two lanes each way with kerbside parking, mid-rise buildings, street trees,
+# plazas, a park, construction zones and dense traffic.
+name: urban
+description: Dense downtown grid, 2+2 lanes with parking, mid-rise blocks, busy sidewalks
+extent: [260, 260]
+duration: 20.0
+roads:
+  layout: grid
+  block: [85, 80]
+  lanes_per_direction: 2
+  lane_width: 3.25
+  parking_width: 2.3
+  sidewalk_width: 4.0
+  curb_height: 0.15
+  crosswalks: true
+  markings: true
+  traffic_lights: true
+motion: {lateral_accel: 2.0, accel: 1.5, decel: 2.5}
+ego:
+  speed: [8.0, 11.0]
+lighting:
+  sun_azimuth_deg: [0, 360]
+  sun_elevation_deg: [30, 70]
+  sun_intensity: [0.55, 0.85]
+  ambient: [0.28, 0.4]
+  sky_top_rgb: [70, 120, 200]
+  sky_horizon_rgb: [205, 215, 230]
+palettes:
+  building: [[184, 172, 156], [150, 140, 132], [205, 196, 178], [120, 112, 108], [170, 122, 98], [210, 210, 214],
+             [140, 150, 160]]
+buildings:
+  frontage_fill: 0.85
+  height: {dist: lognormal, mean: 18.0, std: 0.55, low: 6.0, high: 75.0}
+  width: [12, 30]
+  depth: [10, 22]
+  setback: [0.0, 1.0]
+  gap: [0.0, 3.0]
+  roof: flat
+  towers_fill: 0.25
+structures:
+  wall_fill: 0.3
+  construction_zones: 2
+  barrier_per_km: 1.0
+vegetation:
+  street_tree_per_km: 14
+  tree_per_ha: 8
+  bush_per_ha: 8
+  trunk_height: [2.0, 3.5]
+  canopy_radius: [1.8, 3.2]
+  conifer_fill: 0.1
+furniture:
+  street_light_per_km: 14
+  sign_per_km: 8
+  cone_per_km: 1.0
+ground:
+  lot_surface: other_ground
+  park_fill: 0.25
+  plaza_fill: 0.25
+  parking_lot_fill: 0.0
+terrain:
+  margin: 60
+  relief: 12
+  wavelength: 70
+  park_relief: 1.5
+  resolution: 2.0
+road_users:
+  car: {moving_per_km: 8, parked_fill: 0.22}
+  truck: {moving_per_km: 0.8, parked_fill: 0.02}
+  bus: {moving_per_km: 0.7}
+  trailer: {moving_per_km: 0.4}
+  construction_vehicle: {parked_fill: 0.0}
+  motorcycle: {moving_per_km: 1.0, parked_fill: 0.02}
+  bicycle: {moving_per_km: 1.2, parked_fill: 0.01}
+  pedestrian: {moving_per_km: 14, standing_per_km: 3}
+assets:
+  - file: assets/bollard.obj
+    class: pole
+    place: sidewalk
+    per_km: 4
+  - file: assets/bus_shelter.usda
+    place: sidewalk
+    count: 2
+    class_patterns:
+      - {pattern: "Post*", class: pole}
+      - {pattern: "Sign*", class: traffic_sign}
+    class: building

@@ -1,0 +1,440 @@
+"""Road users and countable static things: who goes where, moving along which trajectory.
+
+Every agent is one mocap body (its parts in the body frame) with a :class:`~tolid_sim.scene.core.
+Trajectory`. Moving vehicles drive closed lane loops, pedestrians walk sidewalk loops that cross the
+roads on the zebra crosswalks, riders share their bike's trajectory, trailers follow their tractor
+along the same path. Parked vehicles, construction zones (cones, barriers, a construction vehicle),
+loose cones and barriers and standing pedestrians are agents with a static trajectory
+(``parked=True``), so they get instance ids and 3D boxes.
+
+Placement is collision-free over the checked time window: each candidate's footprint (grown by a
+margin) is tested against every accepted one at 0.1 s steps, and redrawn (new loop, phase, speed) when
+they overlap. Frames and units as in :mod:`tolid_sim.scene.core`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .. import geometry
+from ..classes import SIM_INDEX
+from . import motion, shapes
+from .core import StaticTrajectory, Trajectory
+from .dress import Dressing, _colour, _count
+from .network import CURB_WIDTH, Network, Strip
+from .parts import Part, obb_overlap
+from .recipe import Recipe, _Users
+
+CHECK_STEP = 0.1
+"""Time step (s) of the collision check."""
+MAX_CHECK = 60.0
+"""Longest time window (s) checked for collisions."""
+
+
+@dataclass
+class Draft:
+    """An agent before it is added to the spec."""
+
+    sim_class: str
+    shape: shapes.Shape
+    trajectory: Trajectory
+    parked: bool
+    instance_id: int = 0
+    body_name: str = ""
+
+
+@dataclass
+class Tracks:
+    """Footprints over the check times of everything accepted so far: centres, yaws, half extents."""
+
+    times: np.ndarray
+    centre: list[np.ndarray] = field(default_factory=list)  # (n_t, 2) each
+    yaw: list[np.ndarray] = field(default_factory=list)  # (n_t,) each
+    half: list[np.ndarray] = field(default_factory=list)  # (2,) each
+    _stack: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+
+    def footprint(self, traj: Trajectory, shape: shapes.Shape) -> tuple[np.ndarray, np.ndarray]:
+        T = traj.pose(self.times)
+        off = np.array([shape.box_offset[0], shape.box_offset[1], 0.0])
+        c = T[:, :2, 3] + np.einsum("nij,j->ni", T[:, :2, :3], off)
+        return c, np.arctan2(T[:, 1, 0], T[:, 0, 0])
+
+    def clear(self, c: np.ndarray, yaw: np.ndarray, half: np.ndarray) -> bool:
+        """True when a footprint track (c (n_t, 2), yaw (n_t,), half (2,)) overlaps nothing accepted."""
+        if not self.centre:
+            return True
+        if self._stack is None:
+            self._stack = (np.stack(self.centre), np.stack(self.yaw), np.stack(self.half))
+        C, Y, H = self._stack
+        reach = np.linalg.norm(H, axis=1) + float(np.linalg.norm(half))  # (n_acc,)
+        d = np.linalg.norm(C - c[None], axis=-1)  # (n_acc, n_t)
+        near = d < reach[:, None]
+        if not near.any():
+            return True
+        ia, it = np.nonzero(near)
+        hit = obb_overlap(c[it], yaw[it], np.broadcast_to(half, (len(it), 2)), C[ia, it], Y[ia, it], H[ia])
+        return not bool(hit.any())
+
+    def add(self, c: np.ndarray, yaw: np.ndarray, half: np.ndarray) -> None:
+        self.centre.append(c)
+        self.yaw.append(yaw)
+        self.half.append(np.asarray(half, dtype=np.float64))
+        self._stack = None
+
+
+def _static(x: float, y: float, z: float, yaw: float) -> StaticTrajectory:
+    return StaticTrajectory(geometry.make_transform(geometry.yaw_matrix(yaw), np.array([x, y, z])))
+
+
+class Population:
+    """Builds the agents of a scene in a fixed order (deterministic ids) with collision-free sampling."""
+
+    def __init__(
+        self, recipe: Recipe, net: Network, dressing: Dressing, rng: np.random.Generator, duration: float
+    ) -> None:
+        self.recipe, self.net, self.dressing, self.rng = recipe, net, dressing, rng
+        n_t = int(math.ceil(min(duration, MAX_CHECK) / CHECK_STEP)) + 1
+        self.tracks = Tracks(np.arange(n_t) * CHECK_STEP)
+        self.drafts: list[Draft] = []
+        self._reserved: dict[int, list[tuple[float, float]]] = {}  # parking strip -> reserved (u0, u1)
+        m = recipe.motion
+        self._limits = (m.lateral_accel, m.accel, m.decel)
+
+    # --- helpers -------------------------------------------------------------------------------------------
+    def _accept(self, draft: Draft, margin: tuple[float, float], check: bool = True) -> bool:
+        c, yaw = self.tracks.footprint(draft.trajectory, draft.shape)
+        half = np.array([draft.shape.size[0] / 2 + margin[0], draft.shape.size[1] / 2 + margin[1]])
+        if check and not self.tracks.clear(c, yaw, half):
+            return False
+        self.tracks.add(c, yaw, half)
+        self.drafts.append(draft)
+        return True
+
+    def _size(self, users: _Users) -> tuple[float, float, float]:
+        rng = self.rng
+        return (
+            float(rng.uniform(*users.length)),
+            float(rng.uniform(*users.width)),
+            float(rng.uniform(*users.height)),
+        )
+
+    def _vehicle_shape(self, cls: str) -> shapes.Shape:
+        rng, u, pal = self.rng, self.recipe.road_users, self.recipe.palettes.vehicle
+        if cls == "car":
+            return shapes.car(rng, *self._size(u.car), _colour(rng, pal))
+        if cls == "truck":
+            return shapes.truck(rng, *self._size(u.truck), _colour(rng, pal))
+        if cls == "bus":
+            bus_colours = [(200, 30, 30), (30, 90, 170), (240, 190, 30), (40, 140, 80), (235, 235, 235)]
+            return shapes.bus(rng, *self._size(u.bus), _colour(rng, bus_colours))
+        if cls == "construction_vehicle":
+            return shapes.construction_vehicle(rng, *self._size(u.construction_vehicle))
+        if cls == "trailer":
+            return shapes.trailer(rng, *self._size(u.trailer))
+        if cls in ("motorcycle", "bicycle"):
+            users = u.motorcycle if cls == "motorcycle" else u.bicycle
+            return shapes.two_wheeler(rng, cls, *self._size(users), _colour(rng, pal))
+        raise ValueError(cls)
+
+    # --- static things --------------------------------------------------------------------------------------
+    def ego(
+        self, trajectory: Trajectory, length: float = 4.6, width: float = 1.9, rear_overhang: float = 1.0
+    ) -> None:
+        """Reserve the ego's footprint track (the ego itself is added by the builder)."""
+        shape = shapes.Shape([], (length, width, 1.6), (length / 2 - rear_overhang, 0.0, 0.8))
+        c, yaw = self.tracks.footprint(trajectory, shape)
+        self.tracks.add(c, yaw, np.array([length / 2 + 0.8, width / 2 + 0.4]))
+
+    def static_things(self) -> None:
+        """Things placed by recipe assets (their spots are already free of dressing)."""
+        for cls, shape, x, y, z, yaw in self.dressing.things:
+            self._accept(Draft(cls, shape, _static(x, y, z, yaw), True), (0.0, 0.0), check=False)
+
+    def construction_zones(self) -> None:
+        """Cones along the lane edge, barriers across the ends, a construction vehicle inside."""
+        n = self.recipe.structures.construction_zones
+        strips = self.net.parking
+        if n == 0 or not strips:
+            return
+        rng = self.rng
+        for _ in range(n):
+            for _attempt in range(10):
+                k = int(rng.integers(len(strips)))
+                strip = strips[k]
+                zl = float(rng.uniform(18.0, 26.0))
+                if strip.length < zl + 2 or self._overlaps_reserved(k, 0.0, strip.length, whole=False):
+                    continue
+                u0 = float(rng.uniform(0.5, strip.length - zl - 0.5))
+                if self._overlaps_reserved(k, u0, u0 + zl):
+                    continue
+                if self._zone(strip, u0, zl):
+                    self._reserved.setdefault(k, []).append((u0 - 1.0, u0 + zl + 1.0))
+                    break
+
+    def _overlaps_reserved(self, k: int, u0: float, u1: float, whole: bool = True) -> bool:
+        if not whole:
+            return False
+        return any(a < u1 and u0 < b for a, b in self._reserved.get(k, []))
+
+    def _zone(self, strip: Strip, u0: float, zl: float) -> bool:
+        rng = self.rng
+        start = len(self.drafts)
+        state = (len(self.tracks.centre), self.tracks._stack)
+        cone_mesh = "cone_mesh"
+        ok = True
+        lat = strip.half_width + 0.15  # just across the edge line
+        u = u0
+        while u <= u0 + zl and ok:
+            p = strip.point(u, lat)
+            draft = Draft(
+                "traffic_cone",
+                shapes.traffic_cone(rng, cone_mesh),
+                _static(p[0], p[1], 0.0, strip.heading),
+                True,
+            )
+            ok = self._accept(draft, (0.1, 0.1))
+            u += 3.0
+        for uu in (u0, u0 + zl):
+            if not ok:
+                break
+            p = strip.point(uu, 0.0)
+            bl = 2 * strip.half_width - 0.4
+            draft = Draft(
+                "barrier",
+                shapes.barrier(rng, bl),
+                _static(p[0], p[1], 0.0, strip.heading + math.pi / 2),
+                True,
+            )
+            ok = self._accept(draft, (0.05, 0.05))
+        if ok:
+            cv = self.recipe.road_users.construction_vehicle
+            length = float(rng.uniform(*cv.length))
+            width = min(float(rng.uniform(*cv.width)), 2 * strip.half_width + 0.2)
+            shape = shapes.construction_vehicle(
+                rng, min(length, zl - 3.0), width, float(rng.uniform(*cv.height))
+            )
+            p = strip.point(u0 + zl / 2 - shape.box_offset[0], 0.0)
+            draft = Draft("construction_vehicle", shape, _static(p[0], p[1], 0.0, strip.heading), True)
+            ok = self._accept(draft, (0.05, 0.0))
+        if not ok:  # roll back the whole zone
+            del self.drafts[start:]
+            n_keep = state[0]
+            del self.tracks.centre[n_keep:], self.tracks.yaw[n_keep:], self.tracks.half[n_keep:]
+            self.tracks._stack = None
+        return ok
+
+    def parked_vehicles(self) -> None:
+        """Fill the parking strips (and parking-lot bays) with parked vehicles by the classes' fills."""
+        u = self.recipe.road_users
+        classes = ["car", "truck", "bus", "trailer", "construction_vehicle", "motorcycle", "bicycle"]
+        fills = np.array([getattr(u, c).parked_fill for c in classes])
+        total = float(fills.sum())
+        if total <= 0:
+            return
+        rng = self.rng
+        p_class = fills / total
+        fill = min(1.0, total)
+        placed = {c: 0 for c in classes}
+        for k, strip in enumerate(self.net.parking):
+            s = float(rng.uniform(0.3, 3.0))
+            while s < strip.length - 3.0:
+                if rng.uniform() >= fill:
+                    s += float(rng.uniform(4.0, 7.0))
+                    continue
+                cls = classes[int(rng.choice(len(classes), p=p_class))]
+                if cls == "trailer":
+                    cls = "truck"  # a parked tractor-trailer needs a long kerb; park the truck
+                shape = self._vehicle_shape(cls)
+                length = shape.size[0]
+                if s + length > strip.length or self._overlaps_reserved(k, s, s + length):
+                    s += 2.0
+                    continue
+                ro = length / 2 - shape.box_offset[0]
+                p = strip.point(s + ro, -0.1 if shape.size[1] < strip.half_width * 2 else 0.0)
+                if self._accept(
+                    Draft(cls, shape, _static(p[0], p[1], 0.0, strip.heading), True), (0.1, 0.05)
+                ):
+                    placed[cls] += 1
+                s += length + float(rng.uniform(0.8, 2.0))
+        z = self.recipe.roads.curb_height
+        for x, y, yaw in self.dressing.lot_slots:
+            if rng.uniform() >= u.car.parked_fill:
+                continue
+            shape = self._vehicle_shape("car")
+            back = shape.box_offset[0]
+            x0, y0 = x - back * math.cos(yaw), y - back * math.sin(yaw)
+            self._accept(Draft("car", shape, _static(x0, y0, z, yaw), True), (0.05, 0.05))
+
+    def loose_things(self) -> None:
+        """Loose cones and barriers in the furniture band (grid) or on the shoulders (ring)."""
+        st, fu = self.recipe.structures, self.recipe.furniture
+        km = self.net.road_length / 1000
+        rng = self.rng
+        for cls, per_km in (("traffic_cone", fu.cone_per_km), ("barrier", st.barrier_per_km)):
+            n = _count(rng, per_km * km)
+            if per_km > 0:
+                n = max(n, 1)
+            for _ in range(n):
+                for _attempt in range(8):
+                    x, y, z, yaw = self._furniture_spot(rng)
+                    shape = (
+                        shapes.traffic_cone(rng, "cone_mesh")
+                        if cls == "traffic_cone"
+                        else shapes.barrier(rng, 2.0)
+                    )
+                    half = (shape.size[0] / 2, shape.size[1] / 2)
+                    if not self.dressing.occupancy.free(x, y, half[0], half[1], yaw, 0.2):
+                        continue
+                    if self._accept(Draft(cls, shape, _static(x, y, z, yaw), True), (0.05, 0.05)):
+                        self.dressing.occupancy.add(x, y, half[0], half[1], yaw)
+                        break
+
+    def _furniture_spot(self, rng: np.random.Generator) -> tuple[float, float, float, float]:
+        net = self.net
+        if net.curbs:
+            curb = net.curbs[int(rng.integers(len(net.curbs)))]
+            usable = max(0.5, curb.length - 2 * curb.clear)
+            u = curb.clear + float(rng.uniform(0.0, usable))
+            band = self.recipe.furniture_band()
+            p = curb.point(u, CURB_WIDTH + (band - CURB_WIDTH) / 2)
+            return float(p[0]), float(p[1]), curb.height, curb.heading
+        strip = net.parking[int(rng.integers(len(net.parking)))]
+        u = float(rng.uniform(0.5, strip.length - 0.5))
+        p = strip.point(u, -0.3)
+        return float(p[0]), float(p[1]), 0.0, strip.heading
+
+    def standing_pedestrians(self) -> None:
+        ped = self.recipe.road_users.pedestrian
+        n = _count(self.rng, ped.standing_per_km * self.net.sidewalk_length / 1000)
+        if ped.standing_per_km > 0 and self.net.curbs:
+            n = max(n, 1)
+        rng = self.rng
+        r = self.recipe.roads
+        lo, hi = self.recipe.furniture_band() + 0.35, r.verge_width + r.sidewalk_width - 0.35
+        for _ in range(n if self.net.curbs else 0):
+            for _attempt in range(8):
+                curb = self.net.curbs[int(rng.integers(len(self.net.curbs)))]
+                u = float(rng.uniform(0.5, curb.length - 0.5))
+                p = curb.point(u, float(rng.uniform(lo, max(lo, hi))))
+                yaw = float(rng.uniform(0, 2 * math.pi))
+                shape = self._ped_shape()
+                if not self.dressing.occupancy.free(float(p[0]), float(p[1]), 0.3, 0.3, 0.0, 0.1):
+                    continue
+                if self._accept(
+                    Draft("pedestrian", shape, _static(p[0], p[1], curb.height, yaw), True), (0.15, 0.15)
+                ):
+                    break
+
+    def _ped_shape(self) -> shapes.Shape:
+        rng, ped, pal = self.rng, self.recipe.road_users.pedestrian, self.recipe.palettes.clothing
+        return shapes.pedestrian(
+            rng,
+            float(rng.uniform(*ped.height)),
+            float(rng.uniform(*ped.width)),
+            (_colour(rng, pal), _colour(rng, pal)),
+        )
+
+    # --- moving ---------------------------------------------------------------------------------------------
+    def moving_vehicles(self) -> None:
+        """Trailers, buses, trucks, cars, motorcycles and bicycles driving lane loops."""
+        u = self.recipe.road_users
+        km = self.net.road_length / 1000
+        for cls in ("trailer", "bus", "truck", "car", "motorcycle", "bicycle"):
+            users: _Users = getattr(u, cls)
+            n = _count(self.rng, users.moving_per_km * km)
+            if users.moving_per_km > 0:
+                n = max(n, 1)
+            for i in range(n):
+                self._one_vehicle(cls, users, attempts=40 if i == 0 else 12)
+
+    def _one_vehicle(self, cls: str, users: _Users, attempts: int) -> bool:
+        rng = self.rng
+        large = cls in ("trailer", "bus", "truck")
+        for _ in range(attempts):
+            path, lane = self.net.vehicle_loop(rng, large)
+            speed = float(rng.uniform(*users.speed))
+            fixed = self.net.lane_speed(lane)
+            if fixed is not None:
+                speed = fixed
+            s0 = float(rng.uniform(0.0, path.length))
+            if cls == "trailer":
+                if self._tractor_trailer(path, speed, s0):
+                    return True
+                continue
+            shape = self._vehicle_shape(cls)
+            traj = motion.drive(path, speed, *self._limits, s0=s0)
+            if not self._accept(Draft(cls, shape, traj, False), (0.8, 0.35)):
+                continue
+            if cls in ("motorcycle", "bicycle"):
+                rider_cls = "motorcyclist" if cls == "motorcycle" else "cyclist"
+                pal = self.recipe.palettes.clothing
+                rider = shapes.rider(
+                    rng,
+                    rider_cls,
+                    shape.size[0],
+                    _colour(rng, pal),
+                    helmet=cls == "motorcycle" or rng.uniform() < 0.5,
+                )
+                self.drafts.append(Draft(rider_cls, rider, traj, False))
+            return True
+        return False
+
+    def _tractor_trailer(self, path: motion.LanePath, speed: float, s0: float) -> bool:
+        """A tractor (class truck) and its trailer following it along the same path (checked together)."""
+        rng = self.rng
+        trailer = self._vehicle_shape("trailer")
+        tractor = shapes.tractor(rng, trailer.size[1], _colour(rng, self.recipe.palettes.vehicle))
+        lead = motion.drive(path, speed, *self._limits, s0=s0)
+        kingpin = trailer.size[0] - 1.6 - 1.4  # trailer axle -> kingpin
+        follow = motion.drive(path, speed, *self._limits, s0=s0, lag=kingpin - 0.3)
+        pair = [
+            (Draft("truck", tractor, lead, False), (0.8, 0.35)),
+            (Draft("trailer", trailer, follow, False), (0.5, 0.35)),
+        ]
+        footprints = []
+        for draft, margin in pair:
+            c, yaw = self.tracks.footprint(draft.trajectory, draft.shape)
+            half = np.array([draft.shape.size[0] / 2 + margin[0], draft.shape.size[1] / 2 + margin[1]])
+            if not self.tracks.clear(c, yaw, half):
+                return False
+            footprints.append((c, yaw, half))
+        for (draft, _), fp in zip(pair, footprints, strict=True):
+            self.tracks.add(*fp)
+            self.drafts.append(draft)
+        return True
+
+    def walking_pedestrians(self) -> None:
+        ped = self.recipe.road_users.pedestrian
+        n = _count(self.rng, ped.moving_per_km * self.net.sidewalk_length / 1000)
+        if ped.moving_per_km > 0:
+            n = max(n, 1)
+        rng = self.rng
+        for i in range(n):
+            for _ in range(40 if i == 0 else 10):
+                path = self.net.walk_loop(rng)
+                if path is None:
+                    return
+                shape = self._ped_shape()
+                traj = motion.drive(
+                    path, float(rng.uniform(*ped.speed)), 2.0, 0.8, 1.0, s0=float(rng.uniform(0, path.length))
+                )
+                if self._accept(Draft("pedestrian", shape, traj, False), (0.25, 0.2)):
+                    break
+
+    # --- result ---------------------------------------------------------------------------------------------
+    def numbered(self) -> list[Draft]:
+        """The drafts with instance ids 1.. and body names, in creation order."""
+        out = []
+        for k, d in enumerate(self.drafts):
+            d.instance_id = k + 1
+            d.body_name = f"{d.sim_class}_{k + 1}"
+            assert d.sim_class in SIM_INDEX
+            out.append(d)
+        return out
+
+
+def draft_parts(draft: Draft) -> list[Part]:
+    return [p.with_instance(draft.instance_id) for p in draft.shape.parts]

@@ -1,0 +1,194 @@
+"""``build_scene(recipe, seed)``: a procedural driving scene as a :class:`~tolid_sim.scene.core.Scene`.
+
+Stages, each drawing from its own seeded stream (``numpy.random.default_rng([seed, stage])``), so
+the same recipe and seed give the same spec (identical compiled-model XML):
+
+1. the road network (:mod:`.network`, :mod:`.ring`) and the look (:mod:`.look`: textures, sky, sun);
+2. lots (buildings, yards, fences), street furniture, then the terrain height field (:mod:`.terrain`)
+   and vegetation on it (:mod:`.dress`);
+3. recipe assets: mesh files and USD stages (:mod:`.assets`);
+4. the ego (``core.add_ego_body``) on a lane loop and every other agent (:mod:`.agents`), each a
+   mocap body with a deterministic trajectory.
+
+World frame: z up, road surface at z = 0, the built area centred on the origin.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..spec import EgoBody
+from . import agents as agents_mod
+from . import dress, emit, look, motion, terrain
+from .core import Agent, Scene, add_ego_body, new_spec
+from .network import GridNetwork, Network
+from .recipe import Recipe, load_recipe
+
+STREAMS = {
+    "network": 1,
+    "look": 2,
+    "lots": 3,
+    "furniture": 4,
+    "terrain": 5,
+    "vegetation": 6,
+    "assets": 7,
+    "ego": 8,
+    "agents": 9,
+}
+
+
+@dataclass
+class ProceduralScene(Scene):
+    """A :class:`Scene` with what built it: the recipe, the network, terrain, lighting and timing."""
+
+    recipe: Recipe | None = None
+    network: Network | None = None
+    terrain: terrain.HeightField | None = None
+    dressing: dress.Dressing | None = None
+    lighting: dict[str, Any] = field(default_factory=dict)
+    build_seconds: float = 0.0
+    ego_lane: str = ""
+
+    def summary(self) -> dict[str, Any]:
+        """Counts for reports: geoms per class, agents per class."""
+        from ..classes import SIM_CLASSES
+
+        counts: dict[str, int] = {}
+        for g in self.mjspec.geoms:
+            name = SIM_CLASSES[int(round(g.userdata[0]))].name
+            counts[name] = counts.get(name, 0) + 1
+        per_agent: dict[str, int] = {}
+        for a in self.agents:
+            name = SIM_CLASSES[a.sim_class].name
+            per_agent[name] = per_agent.get(name, 0) + 1
+        return {
+            "geoms": sum(counts.values()),
+            "geoms_per_class": dict(sorted(counts.items())),
+            "agents": len(self.agents),
+            "agents_per_class": dict(sorted(per_agent.items())),
+            "moving_agents": sum(not a.parked for a in self.agents),
+            "build_seconds": round(self.build_seconds, 3),
+        }
+
+
+def _rng(seed: int, stage: str) -> np.random.Generator:
+    return np.random.default_rng([int(seed), STREAMS[stage]])
+
+
+def build_scene(recipe: str | Path | Recipe, seed: int, duration: float | None = None) -> ProceduralScene:
+    """Build the scene of ``recipe`` (preset name, YAML path or :class:`Recipe`) for ``seed``.
+
+    ``duration`` (s, default ``recipe.duration``) is the window over which road users are placed
+    collision-free; trajectories are defined for all t (loops wrap, so the ego never leaves the roads).
+    Raises :class:`tolid_sim.errors.SpecError` on bad recipes or assets.
+    """
+    t_start = time.perf_counter()
+    rec = load_recipe(recipe)
+    if seed < 0:
+        raise ValueError("seed must be >= 0")
+    duration = float(rec.duration if duration is None else duration)
+    if not duration > 0:
+        raise ValueError("duration must be > 0 s")
+
+    if rec.roads.layout == "grid":
+        net: Network = GridNetwork(rec, _rng(seed, "network"))
+    else:
+        from .ring import RingNetwork
+
+        net = RingNetwork(rec, _rng(seed, "network"))
+    margin = rec.terrain.margin
+    half_diag = math.hypot(rec.extent[0] / 2 + margin, rec.extent[1] / 2 + margin)
+
+    spec = new_spec(f"{rec.name}_seed{seed}")
+    spec.compiler.degree = False
+    look.add_materials(spec, _rng(seed, "look"))
+    lighting = look.add_sky_and_lights(spec, rec, _rng(seed, "look"), half_diag)
+    look.set_visual(spec, half_diag, zfar_m=2.5 * half_diag)
+    emit.cone_mesh(spec)
+
+    # static dressing
+    dressing = dress.Dressing()
+    for b in net.reserved:
+        dressing.occupancy.add(*b)
+    extra_dressing(rec, net, dressing, seed)
+    dress.build_lots(rec, net, _rng(seed, "lots"), dressing)
+    dress.street_furniture(rec, net, _rng(seed, "furniture"), dressing, None)
+    hf = net.height_field(_rng(seed, "terrain"), dressing)
+    emit.add_static(spec, net.parts)
+    if hf is not None:
+        emit.add_static(spec, [terrain.add_hfield(spec, hf)])
+    dress.open_ground_vegetation(
+        rec, _rng(seed, "vegetation"), dressing, net.open_areas(), hf, rec.roads.curb_height
+    )
+
+    from . import assets as assets_mod
+
+    assets_mod.place_assets(spec, rec, net, dressing, hf, _rng(seed, "assets"))
+    emit.add_static(spec, dressing.parts)
+
+    # ego and agents
+    ego_rng = _rng(seed, "ego")
+    ego_path, ego_lane = net.ego_loop(ego_rng)
+    fixed = net.lane_speed(ego_lane)
+    ego_speed = fixed if fixed is not None else float(ego_rng.uniform(*rec.ego.speed))
+    m = rec.motion
+    ego_traj = motion.drive(
+        ego_path, ego_speed, m.lateral_accel, m.accel, m.decel, s0=float(ego_rng.uniform(0, ego_path.length))
+    )
+    ego = EgoBody()
+    body = add_ego_body(spec, ego.length, ego.width, ego.height, ego.rear_overhang)
+    T0 = ego_traj.pose(0.0)
+    body.pos = [round(float(v), 6) for v in T0[:3, 3]]
+
+    pop = agents_mod.Population(rec, net, dressing, _rng(seed, "agents"), duration)
+    pop.ego(ego_traj, ego.length, ego.width, ego.rear_overhang)
+    pop.static_things()
+    pop.construction_zones()
+    pop.parked_vehicles()
+    pop.loose_things()
+    pop.standing_pedestrians()
+    pop.moving_vehicles()
+    pop.walking_pedestrians()
+    from ..classes import SIM_INDEX
+
+    agent_list: list[Agent] = []
+    for d in pop.numbered():
+        emit.add_mocap(spec, d.body_name, agents_mod.draft_parts(d), d.trajectory.pose(0.0))
+        agent_list.append(
+            Agent(
+                instance_id=d.instance_id,
+                sim_class=SIM_INDEX[d.sim_class],
+                body_name=d.body_name,
+                size=tuple(round(float(v), 4) for v in d.shape.size),  # type: ignore[arg-type]
+                trajectory=d.trajectory,
+                box_offset=tuple(round(float(v), 4) for v in d.shape.box_offset),  # type: ignore[arg-type]
+                parked=d.parked,
+            )
+        )
+    scene = ProceduralScene(
+        mjspec=spec,
+        ego_trajectory=ego_traj,
+        agents=agent_list,
+        duration=duration,
+        name=rec.name,
+        seed=int(seed),
+        recipe=rec,
+        network=net,
+        terrain=hf,
+        dressing=dressing,
+        lighting=lighting,
+        ego_lane=ego_lane,
+    )
+    scene.build_seconds = time.perf_counter() - t_start
+    return scene
+
+
+def extra_dressing(rec: Recipe, net: Network, dressing: dress.Dressing, seed: int) -> None:
+    """Layout-specific static structures (walls, rails, noise walls) the network adds itself."""
+    net.structures(_rng(seed, "network"), dressing)

@@ -1,0 +1,375 @@
+"""Static dressing of a network: buildings, yards, fences and walls, street furniture, trees and bushes.
+
+Everything here is "stuff" (instance 0) placed in the world frame; countable static things (cones,
+barriers, parked vehicles) are agents (:mod:`tolid_sim.scene.agents`). Placement keeps every object in
+its band: furniture in the curb-side furniture band (or verge), buildings inside the lots, so the
+sidewalk walking band and the lanes stay free. An :class:`~tolid_sim.scene.parts.Occupancy` records the
+footprints so objects do not overlap.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import shapes
+from .look import FACADES
+from .network import CURB_WIDTH, CurbSide, Lot, Network
+from .parts import Occupancy, Part, box
+from .recipe import Recipe
+from .terrain import HeightField
+
+
+@dataclass
+class Dressing:
+    """Static parts plus the footprints later stages must respect."""
+
+    parts: list[Part] = field(default_factory=list)
+    occupancy: Occupancy = field(default_factory=Occupancy)
+    buildings: list[tuple[float, float, float, float, float]] = field(default_factory=list)  # footprints
+    lot_slots: list[tuple[float, float, float]] = field(default_factory=list)  # (x, y, yaw) parking-lot bays
+    things: list[tuple[str, shapes.Shape, float, float, float, float]] = field(default_factory=list)
+    """Static things from assets: (class, shape, x, y, z, yaw); they become agents."""
+
+    def place(self, shape: shapes.Shape, x: float, y: float, z: float, yaw: float) -> None:
+        self.parts += [p.placed(x, y, z, yaw) for p in shape.parts]
+
+
+def _count(rng: np.random.Generator, expected: float) -> int:
+    """Integer count with the given expectation (floor plus a Bernoulli remainder)."""
+    base = math.floor(expected)
+    return base + int(rng.uniform() < expected - base)
+
+
+def _colour(rng: np.random.Generator, palette: list) -> tuple[int, int, int]:
+    return tuple(palette[int(rng.integers(len(palette)))])  # type: ignore[return-value]
+
+
+def build_lots(recipe: Recipe, net: Network, rng: np.random.Generator, out: Dressing) -> None:
+    """Buildings along lot edges (and yard fences, hedges, walls); bays in parking lots."""
+    for lot in net.lots:
+        if lot.kind == "built":
+            _buildings(recipe, lot, rng, out)
+        elif lot.kind == "parking":
+            _parking_lot(lot, out, lot_z(recipe))
+
+
+def _buildings(recipe: Recipe, lot: Lot, rng: np.random.Generator, out: Dressing) -> None:
+    b, s, veg = recipe.buildings, recipe.structures, recipe.vegetation
+    if b.frontage_fill <= 0:
+        return
+    # edges: (start corner, direction along the edge, inward normal, length)
+    edges = [
+        (
+            np.array([lot.x0, lot.y0]),
+            np.array([1.0, 0.0]),
+            np.array([0.0, 1.0]),
+            lot.x1 - lot.x0,
+            lot.road_sides[0],
+        ),
+        (
+            np.array([lot.x1, lot.y0]),
+            np.array([0.0, 1.0]),
+            np.array([-1.0, 0.0]),
+            lot.y1 - lot.y0,
+            lot.road_sides[1],
+        ),
+        (
+            np.array([lot.x1, lot.y1]),
+            np.array([-1.0, 0.0]),
+            np.array([0.0, -1.0]),
+            lot.x1 - lot.x0,
+            lot.road_sides[2],
+        ),
+        (
+            np.array([lot.x0, lot.y1]),
+            np.array([0.0, -1.0]),
+            np.array([1.0, 0.0]),
+            lot.y1 - lot.y0,
+            lot.road_sides[3],
+        ),
+    ]
+    lot_depth = min(lot.x1 - lot.x0, lot.y1 - lot.y0)
+    houses = b.roof in ("gable", "mixed")
+    for start, along, inward, length, faces_road in edges:
+        u = float(rng.uniform(0.0, 3.0))
+        prev_back: list[tuple[float, float, float]] = []  # (u_end, setback, depth) of the last house
+        while u < length - 4.0:
+            w = min(float(rng.uniform(*b.width)), length - u - 0.5)
+            gap = float(rng.uniform(*b.gap))
+            if w < 4.0:
+                break
+            if rng.uniform() >= b.frontage_fill:
+                u += w * 0.7 + gap
+                continue
+            setback = float(rng.uniform(*b.setback))
+            depth = min(float(rng.uniform(*b.depth)), lot_depth / 2 - setback - 1.0)
+            if depth < 4.0:
+                break
+            c = start + along * (u + w / 2) + inward * (setback + depth / 2)
+            yaw = math.atan2(along[1], along[0])
+            if not _inside(lot, c, along, inward, w / 2, depth / 2) or not out.occupancy.free(
+                c[0], c[1], w / 2, depth / 2, yaw, 0.5
+            ):
+                u += w / 2
+                continue
+            out.occupancy.add(c[0], c[1], w / 2, depth / 2, yaw)
+            out.buildings.append((float(c[0]), float(c[1]), w / 2, depth / 2, yaw))
+            h = b.height.sample(rng)
+            roof = b.roof if b.roof != "mixed" else ("gable" if rng.uniform() < 0.5 else "flat")
+            facade = f"facade_{int(rng.integers(FACADES))}"
+            shape = shapes.building(
+                rng,
+                w,
+                depth,
+                h,
+                _colour(rng, recipe.palettes.building),
+                _colour(rng, recipe.palettes.roof),
+                roof,
+                bool(rng.uniform() < b.towers_fill),
+                facade,
+            )
+            out.place(shape, float(c[0]), float(c[1]), lot_z(recipe), yaw)
+            if houses and faces_road:
+                _yard(recipe, lot, rng, out, start, along, inward, u, w, setback, depth, prev_back)
+            prev_back = [(u + w, setback, depth)]
+            u += w + gap
+    del s, veg
+
+
+def lot_z(recipe: Recipe) -> float:
+    """Ground height of the lots (the curb height)."""
+    return recipe.roads.curb_height
+
+
+def _inside(lot: Lot, c: np.ndarray, along: np.ndarray, inward: np.ndarray, hu: float, hv: float) -> bool:
+    ex = abs(along[0]) * hu + abs(inward[0]) * hv
+    ey = abs(along[1]) * hu + abs(inward[1]) * hv
+    return (
+        lot.x0 + 0.3 <= c[0] - ex
+        and c[0] + ex <= lot.x1 - 0.3
+        and lot.y0 + 0.3 <= c[1] - ey
+        and c[1] + ey <= lot.y1 - 0.3
+    )
+
+
+def _yard(
+    recipe: Recipe,
+    lot: Lot,
+    rng: np.random.Generator,
+    out: Dressing,
+    start: np.ndarray,
+    along: np.ndarray,
+    inward: np.ndarray,
+    u: float,
+    w: float,
+    setback: float,
+    depth: float,
+    prev: list[tuple[float, float, float]],
+) -> None:
+    """Front hedge and a side fence between this house and the previous one."""
+    s, veg = recipe.structures, recipe.vegetation
+    z = lot_z(recipe)
+    yaw = math.atan2(along[1], along[0])
+    foliage = _colour(rng, recipe.palettes.foliage)
+    if veg.hedge_fill > 0 and rng.uniform() < veg.hedge_fill and setback > 2.0:
+        c = start + along * (u + w / 2) + inward * 0.6
+        hh = float(rng.uniform(0.5, 0.8))
+        if out.occupancy.try_add(c[0], c[1], w / 2, 0.4, yaw):
+            out.parts.append(
+                box(
+                    "vegetation",
+                    (c[0], c[1], z + hh),
+                    (w / 2, 0.4, hh),
+                    yaw,
+                    material="foliage",
+                    rgba=shapes.rgba(foliage),
+                    reflectivity=0.4,
+                )
+            )
+    if prev and s.fence_fill > 0 and rng.uniform() < s.fence_fill:
+        u_prev, sb_prev, d_prev = prev[0]
+        uf = (u_prev + u) / 2
+        if u - u_prev > 0.8:
+            far = max(setback + depth, sb_prev + d_prev) + float(rng.uniform(2.0, 6.0))
+            near = 1.2
+            far = min(far, min(lot.x1 - lot.x0, lot.y1 - lot.y0) / 2 - 0.5)
+            if far > near + 1:
+                _fence(out, start + along * uf + inward * near, start + along * uf + inward * far, z, rng)
+
+
+def _fence(out: Dressing, a: np.ndarray, b: np.ndarray, z: float, rng: np.random.Generator) -> None:
+    """A wooden or metal fence from ``a`` to ``b``: a thin panel and posts every ~3 m."""
+    d = b - a
+    length = float(np.linalg.norm(d))
+    yaw = math.atan2(d[1], d[0])
+    c = (a + b) / 2
+    h = float(rng.uniform(1.0, 1.8))
+    colour = [(150, 110, 70), (200, 200, 195), (90, 95, 90)][int(rng.integers(3))]
+    style = dict(material="bark" if colour[0] == 150 else "metal", rgba=shapes.rgba(colour), reflectivity=0.3)
+    out.parts.append(
+        box("fence", (c[0], c[1], z + h / 2 + 0.05), (length / 2, 0.025, h / 2 - 0.05), yaw, **style)
+    )
+    n = max(2, int(length // 3.0) + 1)
+    for k in range(n):
+        p = a + d * (k / (n - 1))
+        out.parts.append(box("fence", (p[0], p[1], z + h / 2), (0.05, 0.05, h / 2), yaw, **style))
+    out.occupancy.add(float(c[0]), float(c[1]), length / 2, 0.1, yaw)
+
+
+def _parking_lot(lot: Lot, out: Dressing, z: float) -> None:
+    """Perpendicular bays (2.6 m × 5.2 m, 6.5 m aisles) on a lot at height ``z``, lines between bays."""
+    x0, x1, y0, y1 = lot.x0 + 2.0, lot.x1 - 2.0, lot.y0 + 2.0, lot.y1 - 2.0
+    y = y0
+    row = 0
+    while y + 5.2 <= y1:
+        n = int((x1 - x0) // 2.6)
+        for k in range(n):
+            cx = x0 + 1.3 + 2.6 * k
+            yaw = math.pi / 2 if row % 2 == 0 else -math.pi / 2
+            out.lot_slots.append((cx, y + 2.6, yaw))
+            if k:
+                out.parts.append(
+                    box(
+                        "lane_marking",
+                        (cx - 1.3, y + 2.6, z),
+                        (0.06, 2.4, 0.012),
+                        0.0,
+                        material="paint",
+                        reflectivity=0.7,
+                    )
+                )
+        y += 5.2 + (6.5 if row % 2 == 0 else 0.0)
+        row += 1
+
+
+def street_furniture(
+    recipe: Recipe, net: Network, rng: np.random.Generator, out: Dressing, terrain: HeightField | None
+) -> None:
+    """Street lights, signs and street trees in the furniture band of every curb; traffic lights."""
+    f, veg = recipe.furniture, recipe.vegetation
+    band = recipe.furniture_band()
+    off = CURB_WIDTH + (band - CURB_WIDTH) / 2  # centre of the furniture band from the curb
+    for curb in net.curbs:
+        usable = curb.length - 2 * curb.clear
+        if usable <= 2.0:
+            continue
+        z = curb.height
+        items: list[str] = []
+        items += ["light"] * _count(rng, f.street_light_per_km * usable / 1000)
+        items += ["sign"] * _count(rng, f.sign_per_km * usable / 1000)
+        items += ["tree"] * _count(rng, veg.street_tree_per_km * usable / 1000)
+        order = rng.permutation(len(items))
+        for k in order:
+            kind = items[k]
+            for _ in range(6):
+                u = curb.clear + float(rng.uniform(0.5, usable - 0.5))
+                p = curb.point(u, off)
+                r = {"light": 0.4, "sign": 0.5, "tree": 1.5}[kind]
+                if out.occupancy.try_add(float(p[0]), float(p[1]), r, r):
+                    _furniture(recipe, rng, out, kind, curb, p, z)
+                    break
+    if recipe.roads.traffic_lights and hasattr(net, "hw"):
+        hw = float(net.hw)  # type: ignore[attr-defined]
+        for k, (x, y) in enumerate(net.intersections):
+            for sx, sy in ((1, 1), (-1, -1)) if k % 2 == 0 else ((1, -1), (-1, 1)):
+                px, py = x + sx * (hw + 0.65), y + sy * (hw + 0.65)
+                # the mast reaches over the road along -sx (x) or -sy (y)
+                along_x = bool(rng.integers(2))
+                yaw = math.atan2(0.0, -sx) - math.pi / 2 if along_x else math.atan2(-sy, 0.0) - math.pi / 2
+                shape = shapes.traffic_light(rng, arm=float(rng.uniform(0.45, 0.8)) * hw)
+                out.place(shape, px, py, recipe.roads.curb_height, yaw)
+                out.occupancy.add(px, py, 0.4, 0.4)
+
+
+def _furniture(
+    recipe: Recipe,
+    rng: np.random.Generator,
+    out: Dressing,
+    kind: str,
+    curb: CurbSide,
+    p: np.ndarray,
+    z: float,
+) -> None:
+    x, y = float(p[0]), float(p[1])
+    road_dir = -curb.inward
+    if kind == "light":
+        shape = shapes.street_light(rng, float(rng.uniform(6.0, 9.0)))
+        out.place(shape, x, y, z, math.atan2(road_dir[1], road_dir[0]) - math.pi / 2)
+    elif kind == "sign":
+        d = (curb.b - curb.a) / curb.length
+        out.place(shapes.traffic_sign(rng), x, y, z, math.atan2(-d[1], -d[0]))
+    else:
+        veg = recipe.vegetation
+        shape = shapes.tree(
+            rng,
+            float(rng.uniform(*veg.trunk_height)) + 1.0,
+            float(rng.uniform(*veg.canopy_radius)),
+            _colour(rng, recipe.palettes.foliage),
+            bool(rng.uniform() < veg.conifer_fill * 0.5),
+        )
+        out.place(shape, x, y, z, float(rng.uniform(0, 2 * math.pi)))
+
+
+def open_ground_vegetation(
+    recipe: Recipe,
+    rng: np.random.Generator,
+    out: Dressing,
+    areas: list[tuple[float, float, float, float, str]],
+    terrain: HeightField | None,
+    base_z: float,
+) -> None:
+    """Trees and bushes on open ground: ``areas`` (x0, x1, y0, y1, kind) with kind 'park', 'yard', 'wild'.
+
+    Heights come from the terrain where it carries relief ('park', 'wild'), else ``base_z``.
+    """
+    veg = recipe.vegetation
+    for x0, x1, y0, y1, kind in areas:
+        ha = (x1 - x0) * (y1 - y0) / 1e4
+        scale = {"park": 1.5, "yard": 0.6, "wild": 1.0, "plaza": 0.4}[kind]
+        n_tree = _count(rng, veg.tree_per_ha * ha * scale)
+        n_bush = _count(rng, veg.bush_per_ha * ha * scale) if kind != "plaza" else 0
+        for k in range(n_tree + n_bush):
+            is_tree = k < n_tree
+            r = float(rng.uniform(*veg.canopy_radius)) if is_tree else float(rng.uniform(0.5, 1.3))
+            for _ in range(4):
+                x, y = float(rng.uniform(x0 + r, x1 - r)), float(rng.uniform(y0 + r, y1 - r))
+                if x1 - x0 < 2 * r or y1 - y0 < 2 * r:
+                    break
+                foot = 0.6 if is_tree else r
+                if not out.occupancy.free(x, y, foot, foot, 0.0, 0.5):
+                    continue
+                out.occupancy.add(x, y, foot, foot)
+                z = (
+                    float(terrain.height(np.array([x, y]))) - 0.05
+                    if (terrain is not None and kind in ("park", "wild"))
+                    else base_z
+                )
+                foliage = _colour(rng, recipe.palettes.foliage)
+                if is_tree:
+                    shape = shapes.tree(
+                        rng,
+                        float(rng.uniform(*veg.trunk_height)),
+                        r,
+                        foliage,
+                        bool(rng.uniform() < veg.conifer_fill),
+                    )
+                else:
+                    shape = shapes.bush(rng, r, foliage)
+                out.place(shape, x, y, z, float(rng.uniform(0, 2 * math.pi)))
+                break
+
+
+def lot_areas(net: Network) -> list[tuple[float, float, float, float, str]]:
+    """Open-ground areas of a grid's lots for vegetation: parks, plazas and the courtyards of built lots."""
+    areas = []
+    for lot in net.lots:
+        if lot.kind == "park":
+            areas.append((lot.x0 + 1, lot.x1 - 1, lot.y0 + 1, lot.y1 - 1, "park"))
+        elif lot.kind == "plaza":
+            areas.append((lot.x0 + 1, lot.x1 - 1, lot.y0 + 1, lot.y1 - 1, "plaza"))
+        elif lot.kind == "built":
+            areas.append((lot.x0 + 1, lot.x1 - 1, lot.y0 + 1, lot.y1 - 1, "yard"))
+    return areas

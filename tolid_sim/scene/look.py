@@ -1,0 +1,198 @@
+"""Textures, materials, sky, lights and visual settings of a scene (all generated in code).
+
+Textures are MuJoCo builtins (checker, gradient, flat with random marks) so images are not flat colour
+fields and nothing is read from disk. Materials are named after surfaces (``asphalt``, ``tiles``,
+``facade_0`` ...); geoms refer to them by name and may override the colour with their own rgba, which
+MuJoCo multiplies with the texture.
+"""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+
+from .recipe import Recipe
+
+FACADES = 4
+"""Number of facade materials ``facade_0`` .. ``facade_{FACADES-1}`` (window grids)."""
+
+_T = mujoco.mjtTexture
+_B = mujoco.mjtBuiltin
+_M = mujoco.mjtMark
+
+
+def _tex(
+    spec: mujoco.MjSpec,
+    name: str,
+    builtin: int,
+    rgb1: tuple,
+    rgb2: tuple,
+    size: int = 128,
+    mark: int = _M.mjMARK_NONE,
+    random: float = 0.0,
+    markrgb: tuple = (0, 0, 0),
+    kind: int = _T.mjTEXTURE_2D,
+) -> None:
+    t = spec.add_texture(name=name, type=kind, builtin=builtin, width=size, height=size)
+    t.rgb1 = [c / 255 for c in rgb1]
+    t.rgb2 = [c / 255 for c in rgb2]
+    t.mark = mark
+    t.random = random
+    t.markrgb = [c / 255 for c in markrgb]
+
+
+def _mat(
+    spec: mujoco.MjSpec,
+    name: str,
+    texture: str | None,
+    repeat: tuple[float, float] = (1.0, 1.0),
+    rgba: tuple = (1.0, 1.0, 1.0, 1.0),
+    specular: float = 0.1,
+    shininess: float = 0.1,
+    reflectance: float = 0.0,
+) -> None:
+    m = spec.add_material(name=name)
+    if texture is not None:
+        m.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = texture
+        m.texuniform = True
+        m.texrepeat = list(repeat)
+    m.rgba = list(rgba)
+    m.specular = specular
+    m.shininess = shininess
+    m.reflectance = reflectance
+
+
+def add_materials(spec: mujoco.MjSpec, rng: np.random.Generator) -> None:
+    """All named textures and materials the builder's parts use."""
+    noise = _M.mjMARK_RANDOM
+    _tex(spec, "t_asphalt", _B.mjBUILTIN_FLAT, (92, 92, 96), (0, 0, 0), 256, noise, 0.25, (60, 60, 62))
+    _tex(
+        spec, "t_asphalt_light", _B.mjBUILTIN_FLAT, (110, 110, 112), (0, 0, 0), 256, noise, 0.25, (80, 80, 82)
+    )
+    _tex(
+        spec,
+        "t_tiles",
+        _B.mjBUILTIN_CHECKER,
+        (178, 174, 166),
+        (158, 154, 148),
+        64,
+        noise,
+        0.05,
+        (130, 128, 125),
+    )
+    _tex(
+        spec,
+        "t_paving",
+        _B.mjBUILTIN_CHECKER,
+        (170, 160, 140),
+        (150, 142, 128),
+        64,
+        noise,
+        0.08,
+        (120, 110, 100),
+    )
+    _tex(spec, "t_concrete", _B.mjBUILTIN_FLAT, (175, 175, 170), (0, 0, 0), 128, noise, 0.2, (150, 150, 145))
+    _tex(spec, "t_grass", _B.mjBUILTIN_FLAT, (90, 140, 60), (0, 0, 0), 256, noise, 0.35, (60, 110, 40))
+    _tex(
+        spec,
+        "t_terrain",
+        _B.mjBUILTIN_CHECKER,
+        (105, 140, 70),
+        (95, 130, 62),
+        256,
+        noise,
+        0.3,
+        (130, 120, 80),
+    )
+    _tex(spec, "t_foliage", _B.mjBUILTIN_FLAT, (255, 255, 255), (0, 0, 0), 64, noise, 0.3, (150, 170, 140))
+    _tex(spec, "t_bark", _B.mjBUILTIN_FLAT, (255, 255, 255), (0, 0, 0), 64, noise, 0.3, (170, 160, 150))
+    _tex(
+        spec,
+        "t_roof",
+        _B.mjBUILTIN_CHECKER,
+        (255, 255, 255),
+        (225, 225, 225),
+        64,
+        noise,
+        0.05,
+        (200, 200, 200),
+    )
+    _tex(spec, "t_fabric", _B.mjBUILTIN_FLAT, (255, 255, 255), (0, 0, 0), 32, noise, 0.2, (210, 210, 210))
+    # Window grids: a checker tile is one window bay (two texels of the 2x2 checker: window and wall).
+    for k in range(4):
+        wall = (255, 255, 255)
+        window = [(70, 85, 100), (50, 60, 70), (95, 110, 125), (60, 70, 60)][k]
+        _tex(spec, f"t_facade_{k}", _B.mjBUILTIN_CHECKER, wall, window, 8)
+    _mat(spec, "asphalt", "t_asphalt", (0.12, 0.12))
+    _mat(spec, "asphalt_light", "t_asphalt_light", (0.12, 0.12))
+    _mat(spec, "paint", None, rgba=(0.95, 0.95, 0.92, 1.0), specular=0.3)
+    _mat(spec, "paint_yellow", None, rgba=(0.95, 0.78, 0.2, 1.0), specular=0.3)
+    _mat(spec, "tiles", "t_tiles", (1.2, 1.2))
+    _mat(spec, "paving", "t_paving", (0.8, 0.8))
+    _mat(spec, "concrete", "t_concrete", (0.5, 0.5))
+    _mat(spec, "grass", "t_grass", (0.1, 0.1))
+    _mat(spec, "terrain", "t_terrain", (0.08, 0.08))
+    _mat(spec, "foliage", "t_foliage", (1.5, 1.5))
+    _mat(spec, "bark", "t_bark", (3.0, 3.0))
+    _mat(spec, "roof", "t_roof", (0.8, 0.8))
+    _mat(spec, "fabric", "t_fabric", (4.0, 4.0))
+    for k in range(FACADES):
+        bay = float(rng.uniform(2.8, 3.6))
+        _mat(spec, f"facade_{k}", f"t_facade_{k}", (1.0 / bay, 1.0 / bay), specular=0.2)
+    _mat(spec, "car_paint", None, specular=0.6, shininess=0.6, reflectance=0.05)
+    _mat(spec, "glass", None, rgba=(0.15, 0.2, 0.25, 1.0), specular=0.9, shininess=0.9, reflectance=0.1)
+    _mat(spec, "rubber", None, rgba=(0.1, 0.1, 0.1, 1.0), specular=0.05)
+    _mat(spec, "metal", None, rgba=(0.6, 0.6, 0.62, 1.0), specular=0.5, shininess=0.5)
+    _mat(spec, "plastic", None, specular=0.3)
+    _mat(spec, "sign", None, specular=0.4)
+    _mat(spec, "skin", None, specular=0.1)
+
+
+def add_sky_and_lights(spec: mujoco.MjSpec, recipe: Recipe, rng: np.random.Generator, extent: float) -> dict:
+    """Skybox gradient, the sun (directional, from the recipe's ranges) and ambient light.
+
+    Returns the sampled lighting (sun direction (3,) pointing from the sun to the ground, intensities).
+    """
+    lt = recipe.lighting
+    az = math.radians(float(rng.uniform(*lt.sun_azimuth_deg)))
+    el = math.radians(float(rng.uniform(*lt.sun_elevation_deg)))
+    sun = float(rng.uniform(*lt.sun_intensity))
+    amb = float(rng.uniform(*lt.ambient))
+    sky = spec.add_texture(
+        name="t_sky", type=_T.mjTEXTURE_SKYBOX, builtin=_B.mjBUILTIN_GRADIENT, width=256, height=256
+    )
+    sky.rgb1 = [c / 255 for c in lt.sky_top_rgb]
+    sky.rgb2 = [c / 255 for c in lt.sky_horizon_rgb]
+    direction = [-math.cos(el) * math.cos(az), -math.cos(el) * math.sin(az), -math.sin(el)]
+    light = spec.worldbody.add_light(name="sun")
+    light.type = mujoco.mjtLightType.mjLIGHT_DIRECTIONAL
+    light.dir = direction
+    light.pos = [-d * extent for d in direction]
+    light.diffuse = [sun, sun, sun * 0.96]
+    light.specular = [0.3 * sun] * 3
+    light.ambient = [amb, amb, amb * 1.05]
+    light.castshadow = lt.shadows
+    fill = spec.worldbody.add_light(name="fill")
+    fill.type = mujoco.mjtLightType.mjLIGHT_DIRECTIONAL
+    fill.dir = [math.cos(az), math.sin(az), -0.6]
+    fill.diffuse = [0.12 * sun] * 3
+    fill.specular = [0.0, 0.0, 0.0]
+    fill.castshadow = False
+    spec.visual.headlight.ambient = [0.05, 0.05, 0.05]
+    spec.visual.headlight.diffuse = [0.1, 0.1, 0.1]
+    spec.visual.headlight.specular = [0.0, 0.0, 0.0]
+    return {"sun_dir": direction, "sun_azimuth": az, "sun_elevation": el, "sun": sun, "ambient": amb}
+
+
+def set_visual(spec: mujoco.MjSpec, extent: float, zfar_m: float) -> None:
+    """Offscreen buffer (>= 1920x1280), near/far planes in metres (fractions of ``extent``), shadows."""
+    spec.visual.global_.offwidth = 1920
+    spec.visual.global_.offheight = 1280
+    spec.stat.extent = extent
+    spec.stat.center = [0.0, 0.0, 0.0]
+    spec.visual.map.znear = 0.1 / extent
+    spec.visual.map.zfar = zfar_m / extent
+    spec.visual.map.shadowclip = 0.6
+    spec.visual.quality.shadowsize = 4096

@@ -1,0 +1,592 @@
+"""Scene recipes: typed, validated YAML (``scenes/<name>.yaml``) read into a :class:`Recipe`.
+
+Units: metres, seconds, radians in code; YAML angles only in fields named ``*_deg``. Densities are
+counts per km of road centre line (``*_per_km``), counts per hectare of open ground (``*_per_ha``) or
+fill fractions in [0, 1] (``*_fill``). A ``Range`` ``[low, high]`` is sampled uniformly; a
+:class:`Dist` is a uniform, normal or lognormal distribution clipped to ``[low, high]``. Colours are
+RGB 0-255 in YAML and in :class:`Palettes`.
+
+Unknown keys, negative densities, reversed ranges and unknown class names raise
+:class:`tolid_sim.errors.SpecError` with one line naming the file and the field.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import numpy as np
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
+
+from ..classes import SIM_INDEX
+from ..errors import SpecError, load_yaml_file
+
+USD_SUFFIXES = (".usd", ".usda", ".usdc", ".usdz")
+MESH_SUFFIXES = (".obj", ".stl", ".ply", ".glb", ".gltf", ".off")
+
+PositiveFloat = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+NonNeg = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+Fraction = Annotated[float, Field(ge=0, le=1)]
+RGB = tuple[
+    Annotated[int, Field(ge=0, le=255)],
+    Annotated[int, Field(ge=0, le=255)],
+    Annotated[int, Field(ge=0, le=255)],
+]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True)
+
+
+def _check_range(v: tuple[float, float]) -> tuple[float, float]:
+    if v[0] > v[1]:
+        raise ValueError(f"range [{v[0]}, {v[1]}] is reversed; give [low, high] with low <= high")
+    return v
+
+
+Range = Annotated[tuple[float, float], AfterValidator(_check_range)]
+"""``[low, high]`` (low <= high), sampled uniformly."""
+
+
+class Dist(_Strict):
+    """A scalar distribution clipped to ``[low, high]``; ``mean``/``std`` for normal, median/sigma
+    (log space) for lognormal. A bare ``[low, high]`` list in YAML means uniform."""
+
+    dist: Literal["uniform", "normal", "lognormal"] = "uniform"
+    low: float
+    high: float
+    mean: float | None = None
+    std: NonNeg | None = None
+
+    @model_validator(mode="before")
+    @classmethod
+    def _from_list(cls, data: Any) -> Any:
+        if isinstance(data, (list, tuple)) and len(data) == 2:
+            return {"dist": "uniform", "low": data[0], "high": data[1]}
+        return data
+
+    @model_validator(mode="after")
+    def _consistent(self) -> Dist:
+        if self.low > self.high:
+            raise ValueError(f"low ({self.low}) must not exceed high ({self.high})")
+        if self.dist != "uniform" and (self.mean is None or self.std is None):
+            raise ValueError(f"a {self.dist} distribution needs mean and std")
+        if self.dist == "lognormal" and self.mean is not None and self.mean <= 0:
+            raise ValueError("a lognormal distribution needs mean (the median) > 0")
+        return self
+
+    def sample(self, rng: np.random.Generator, n: int | None = None) -> Any:
+        """Draw one float (``n`` None) or an (n,) array."""
+        size = 1 if n is None else n
+        if self.dist == "uniform":
+            x = rng.uniform(self.low, self.high, size)
+        elif self.dist == "normal":
+            x = rng.normal(self.mean, self.std, size)
+        else:
+            assert self.mean is not None
+            x = np.exp(rng.normal(np.log(self.mean), self.std, size))
+        x = np.clip(x, self.low, self.high)
+        return float(x[0]) if n is None else x
+
+
+class Roads(_Strict):
+    """The road network: a ``grid`` of blocks (urban, suburban) or a ``ring`` corridor (highway)."""
+
+    layout: Literal["grid", "ring"] = "grid"
+    block: tuple[PositiveFloat, PositiveFloat] = (80.0, 80.0)  # grid: spacing of road centre lines (x, y)
+    lanes_per_direction: int = Field(default=1, ge=1, le=4)
+    lane_width: float = Field(default=3.5, ge=2.5, le=5.0)
+    parking_width: float = Field(default=2.4, ge=0, le=4.0)  # parking strip at each curb (0: none)
+    median_width: float = Field(default=0.0, ge=0, le=20.0)  # between the two directions
+    shoulder_width: float = Field(default=0.0, ge=0, le=5.0)  # ring: paved shoulder at each edge
+    verge_width: float = Field(default=0.0, ge=0, le=6.0)  # grass strip between curb and sidewalk
+    sidewalk_width: float = Field(default=4.0, ge=0, le=10.0)
+    curb_height: float = Field(default=0.15, ge=0.0, le=0.4)
+    corner_radius: PositiveFloat = 90.0  # ring: radius of the corridor's corners (m)
+    crosswalks: bool = True
+    markings: bool = True
+    traffic_lights: bool = True
+
+
+class Motion(_Strict):
+    """Driving behaviour shared by all vehicles: comfort limits shaping speed through curves."""
+
+    lateral_accel: PositiveFloat = 2.0  # m/s^2 in curves
+    accel: PositiveFloat = 1.5  # m/s^2
+    decel: PositiveFloat = 2.5  # m/s^2
+    min_gap_s: PositiveFloat = 1.0  # time to keep between road users (collision-free sampling)
+
+
+class Ego(_Strict):
+    """The ego vehicle's drive: cruise speed range (m/s) on its lane loop."""
+
+    speed: Range = (8.0, 11.0)
+
+    @field_validator("speed")
+    @classmethod
+    def _positive(cls, v: tuple[float, float]) -> tuple[float, float]:
+        if v[0] <= 0:
+            raise ValueError("ego speeds must be > 0 m/s")
+        return v
+
+
+class Lighting(_Strict):
+    """Sun (directional light) and ambient light, sampled per seed."""
+
+    sun_azimuth_deg: Range = (0.0, 360.0)
+    sun_elevation_deg: Range = (25.0, 65.0)
+    sun_intensity: Range = (0.55, 0.85)  # diffuse
+    ambient: Range = (0.25, 0.4)
+    shadows: bool = True
+    sky_top_rgb: RGB = (70, 120, 200)
+    sky_horizon_rgb: RGB = (200, 215, 235)
+
+    @model_validator(mode="after")
+    def _bounds(self) -> Lighting:
+        lo, hi = self.sun_elevation_deg
+        if lo <= 0 or hi > 90:
+            raise ValueError("sun_elevation_deg must lie in (0, 90]")
+        for name in ("sun_intensity", "ambient"):
+            lo, hi = getattr(self, name)
+            if lo < 0 or hi > 1:
+                raise ValueError(f"{name} must lie in [0, 1]")
+        return self
+
+
+_VEHICLE_COLOURS: tuple[RGB, ...] = (
+    (235, 235, 235),
+    (30, 30, 32),
+    (120, 124, 130),
+    (190, 192, 196),
+    (150, 20, 25),
+    (25, 55, 120),
+    (40, 80, 50),
+    (210, 170, 60),
+    (90, 60, 40),
+    (60, 110, 170),
+)
+
+
+class Palettes(_Strict):
+    """Colour palettes (RGB 0-255) the builder draws from."""
+
+    vehicle: list[RGB] = Field(default=list(_VEHICLE_COLOURS), min_length=1)
+    building: list[RGB] = Field(
+        default=[(180, 170, 155), (150, 140, 130), (205, 195, 175), (120, 110, 105), (170, 120, 95)],
+        min_length=1,
+    )
+    roof: list[RGB] = Field(default=[(90, 60, 50), (70, 70, 75), (120, 70, 50)], min_length=1)
+    clothing: list[RGB] = Field(
+        default=[(30, 30, 40), (60, 70, 110), (150, 40, 40), (200, 200, 190), (80, 90, 60), (120, 80, 140)],
+        min_length=1,
+    )
+    foliage: list[RGB] = Field(
+        default=[(50, 110, 40), (70, 130, 50), (40, 90, 45), (95, 135, 55)], min_length=1
+    )
+
+
+class Buildings(_Strict):
+    """Buildings along the lot edges: ``frontage_fill`` of each edge is built."""
+
+    frontage_fill: Fraction = 0.8
+    height: Dist = Dist(dist="lognormal", low=6.0, high=60.0, mean=15.0, std=0.5)
+    width: Range = (12.0, 30.0)  # along the street
+    depth: Range = (10.0, 20.0)
+    setback: Range = (0.0, 1.0)  # from the lot edge
+    gap: Range = (0.0, 4.0)  # between neighbours
+    roof: Literal["flat", "gable", "mixed"] = "flat"
+    towers_fill: Fraction = 0.2  # fraction of buildings with a narrower upper volume
+
+
+class Structures(_Strict):
+    """Walls, fences and barriers."""
+
+    fence_fill: Fraction = 0.0  # fraction of lot side and back boundaries fenced
+    wall_fill: Fraction = 0.0  # fraction of lot boundaries with a low wall
+    noise_wall_fill: Fraction = 0.0  # ring: fraction of the outer roadside with a noise wall
+    median_barrier: bool = False  # ring: concrete barrier along the median
+    guard_rail: bool = False  # ring: rails along the outer shoulders
+    construction_zones: int = Field(default=0, ge=0, le=20)  # cones, barriers and a construction vehicle
+    barrier_per_km: NonNeg = 0.0  # loose barriers along curbs
+
+
+class Vegetation(_Strict):
+    """Trees (trunk + canopy) and bushes."""
+
+    street_tree_per_km: NonNeg = 20.0  # per km of curb, in the furniture band / verge
+    tree_per_ha: NonNeg = 20.0  # on open ground (parks, yards, terrain)
+    bush_per_ha: NonNeg = 30.0
+    hedge_fill: Fraction = 0.0  # fraction of yard fronts with a hedge
+    trunk_height: Range = (2.0, 4.5)
+    canopy_radius: Range = (1.5, 3.5)
+    conifer_fill: Fraction = 0.2
+
+
+class Furniture(_Strict):
+    """Poles, signs and loose traffic cones along the streets."""
+
+    street_light_per_km: NonNeg = 25.0
+    sign_per_km: NonNeg = 15.0
+    cone_per_km: NonNeg = 0.0
+
+
+class Ground(_Strict):
+    """What fills the lots that are not built: parks (terrain with relief), plazas, parking lots."""
+
+    lot_surface: Literal["other_ground", "terrain"] = "other_ground"
+    park_fill: Fraction = 0.15  # fraction of blocks that are parks
+    plaza_fill: Fraction = 0.1  # fraction of blocks that are paved plazas
+    parking_lot_fill: Fraction = 0.1  # fraction of blocks that are parking lots
+
+
+class Terrain(_Strict):
+    """The height field: hills around the built area (or away from the corridor) and mounds in parks."""
+
+    margin: NonNeg = 80.0  # width of the hilly band around the built area (m)
+    relief: NonNeg = 10.0  # height of the hills (m)
+    wavelength: PositiveFloat = 60.0  # typical distance between hills (m)
+    park_relief: NonNeg = 1.5  # height of the mounds in parks (m)
+    resolution: float = Field(default=2.0, ge=0.5, le=10.0)  # m per sample
+    flat_buffer: NonNeg = 12.0  # flat band kept along roads before the relief starts (m)
+
+
+class _Users(_Strict):
+    """One kind of road user: how many drive (per km of road), how many park, their sizes."""
+
+    moving_per_km: NonNeg = 0.0
+    parked_fill: Fraction = 0.0
+    speed: Range = (6.0, 11.0)  # cruise speed (m/s)
+    length: Range = (3.8, 4.9)
+    width: Range = (1.7, 1.95)
+    height: Range = (1.4, 1.8)
+
+
+class CarUsers(_Users):
+    moving_per_km: NonNeg = 10.0
+    parked_fill: Fraction = 0.5
+
+
+class TruckUsers(_Users):
+    speed: Range = (6.0, 10.0)
+    length: Range = (6.5, 9.5)
+    width: Range = (2.3, 2.5)
+    height: Range = (2.8, 3.6)
+
+
+class BusUsers(_Users):
+    speed: Range = (6.0, 9.0)
+    length: Range = (10.5, 12.5)
+    width: Range = (2.45, 2.55)
+    height: Range = (3.0, 3.4)
+
+
+class TrailerUsers(_Users):
+    """Tractor (class truck) pulling a trailer (class trailer); sizes are the trailer's."""
+
+    speed: Range = (6.0, 9.0)
+    length: Range = (8.0, 12.0)
+    width: Range = (2.45, 2.55)
+    height: Range = (3.2, 3.9)
+
+
+class ConstructionUsers(_Users):
+    """Construction vehicles: one parked in each construction zone, plus ``parked_fill`` of slots."""
+
+    length: Range = (4.5, 6.5)
+    width: Range = (2.0, 2.4)
+    height: Range = (2.6, 3.2)
+
+
+class MotorcycleUsers(_Users):
+    speed: Range = (7.0, 12.0)
+    length: Range = (1.9, 2.3)
+    width: Range = (0.7, 0.9)
+    height: Range = (1.1, 1.3)
+
+
+class BicycleUsers(_Users):
+    speed: Range = (3.5, 6.0)
+    length: Range = (1.65, 1.85)
+    width: Range = (0.55, 0.65)
+    height: Range = (1.0, 1.15)
+
+
+class PedestrianUsers(_Users):
+    """Pedestrians walking the sidewalks and crossings; ``moving_per_km`` is per km of sidewalk."""
+
+    moving_per_km: NonNeg = 20.0
+    standing_per_km: NonNeg = 3.0
+    speed: Range = (1.0, 1.6)
+    length: Range = (0.45, 0.6)
+    width: Range = (0.5, 0.65)
+    height: Range = (1.55, 1.95)
+
+
+class RoadUsers(_Strict):
+    car: CarUsers = CarUsers()
+    truck: TruckUsers = TruckUsers()
+    bus: BusUsers = BusUsers()
+    trailer: TrailerUsers = TrailerUsers()
+    construction_vehicle: ConstructionUsers = ConstructionUsers()
+    motorcycle: MotorcycleUsers = MotorcycleUsers()
+    bicycle: BicycleUsers = BicycleUsers()
+    pedestrian: PedestrianUsers = PedestrianUsers()
+
+
+class ClassPattern(_Strict):
+    """USD prims whose name (or path) matches ``pattern`` (fnmatch, case-sensitive) get ``class``."""
+
+    pattern: str = Field(min_length=1)
+    sim_class: str = Field(alias="class")
+
+    @field_validator("sim_class")
+    @classmethod
+    def _known(cls, v: str) -> str:
+        return _known_class(v)
+
+
+def _known_class(v: str) -> str:
+    if v not in SIM_INDEX or v in ("unlabeled", "ego"):
+        names = ", ".join(n for n in SIM_INDEX if n not in ("unlabeled", "ego"))
+        raise ValueError(f"unknown class {v!r}; expected one of: {names}")
+    return v
+
+
+class Asset(_Strict):
+    """A mesh file (OBJ, STL, PLY, GLB, ...) or a USD stage placed by the recipe.
+
+    ``file`` is relative to the recipe's folder. A mesh takes ``class``; a USD stage takes each mesh
+    prim's ``semantic:class`` attribute, else the first matching ``class_patterns`` entry, else
+    ``class``. Vertices are scaled by ``scale`` then rotated from ``up_axis`` to z up; the asset's
+    origin is put on the ground at each placement, rotated by a random (or given) yaw.
+    """
+
+    file: str = Field(min_length=1)
+    sim_class: str | None = Field(default=None, alias="class")
+    class_patterns: list[ClassPattern] = []
+    scale: PositiveFloat | tuple[PositiveFloat, PositiveFloat, PositiveFloat] = 1.0
+    up_axis: Literal["z", "y"] = "z"
+    place: Literal["sidewalk", "lot", "roadside", "park"] = "sidewalk"
+    per_km: NonNeg = 0.0  # sidewalk / roadside placements per km of road
+    per_ha: NonNeg = 0.0  # lot / park placements per hectare
+    count: int = Field(default=0, ge=0, le=1000)  # extra placements (at least this many in total)
+    at: list[tuple[float, float, float]] = []  # explicit (x, y, yaw_deg) placements
+    reflectivity: Fraction = 0.3
+    rgb: RGB | None = None
+
+    @field_validator("sim_class")
+    @classmethod
+    def _known(cls, v: str | None) -> str | None:
+        return None if v is None else _known_class(v)
+
+    @model_validator(mode="after")
+    def _class_given(self) -> Asset:
+        suffix = Path(self.file).suffix.lower()
+        if suffix not in USD_SUFFIXES + MESH_SUFFIXES:
+            raise ValueError(
+                f"unsupported asset type {suffix or '(none)'!r}; expected one of "
+                f"{', '.join(MESH_SUFFIXES + USD_SUFFIXES)}"
+            )
+        if suffix not in USD_SUFFIXES and self.sim_class is None:
+            raise ValueError("a mesh asset needs a class")
+        return self
+
+    @property
+    def is_usd(self) -> bool:
+        return Path(self.file).suffix.lower() in USD_SUFFIXES
+
+
+class Recipe(_Strict):
+    """A procedural scene recipe. ``extent`` (x, y) is the built area in metres, centred on the origin."""
+
+    name: str = Field(min_length=1, pattern=r"^[A-Za-z0-9_\-]+$")
+    description: str = ""
+    extent: tuple[PositiveFloat, PositiveFloat] = (260.0, 260.0)
+    duration: PositiveFloat = 20.0  # default scene duration (s)
+    roads: Roads = Roads()
+    motion: Motion = Motion()
+    ego: Ego = Ego()
+    lighting: Lighting = Lighting()
+    palettes: Palettes = Palettes()
+    buildings: Buildings = Buildings()
+    structures: Structures = Structures()
+    vegetation: Vegetation = Vegetation()
+    furniture: Furniture = Furniture()
+    ground: Ground = Ground()
+    terrain: Terrain = Terrain()
+    road_users: RoadUsers = RoadUsers()
+    assets: list[Asset] = []
+    base_dir: str = Field(default="", exclude=True)  # folder that asset paths are relative to (not YAML)
+
+    @model_validator(mode="after")
+    def _fits(self) -> Recipe:
+        r = self.roads
+        if r.layout == "grid":
+            for axis, (e, b) in enumerate(zip(self.extent, r.block, strict=True)):
+                if e < 2 * b:
+                    raise ValueError(
+                        f"roads.block[{axis}] ({b} m) leaves fewer than two roads in extent[{axis}] ({e} m); "
+                        f"give block <= extent / 2"
+                    )
+                if b < 2 * self.road_half_width() + 2 * (r.verge_width + r.sidewalk_width) + 8:
+                    raise ValueError(f"roads.block[{axis}] ({b} m) is too small for the road cross-section")
+        else:
+            side = min(self.extent) - 2 * (self.road_half_width() + 20)
+            if 2 * r.corner_radius > side:
+                raise ValueError(
+                    f"roads.corner_radius ({r.corner_radius} m) does not fit in the extent; "
+                    f"give at most {side / 2:.0f} m"
+                )
+        walk = r.verge_width + r.sidewalk_width - self.furniture_band() - 0.7
+        if r.sidewalk_width > 0 and walk < 0.6:
+            raise ValueError("roads.sidewalk_width leaves no walking band beside the furniture band")
+        return self
+
+    # --- derived cross-section (m) -----------------------------------------------------------------------
+    def road_half_width(self) -> float:
+        """Distance from the road centre line to the curb."""
+        r = self.roads
+        return r.median_width / 2 + r.lanes_per_direction * r.lane_width + r.parking_width + r.shoulder_width
+
+    def furniture_band(self) -> float:
+        """Width from the curb of the band holding trees, poles and signs (the verge, or 1 m of paving)."""
+        r = self.roads
+        return r.verge_width if r.verge_width >= 0.8 else r.verge_width + 1.0
+
+    def to_dict(self) -> dict[str, Any]:
+        return self.model_dump(mode="json", by_alias=True)
+
+    def digest(self) -> str:
+        """sha256 of the canonical JSON of the recipe (manifest pairing and resume checks)."""
+        canon = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(canon.encode()).hexdigest()
+
+    def requested_classes(self) -> list[str]:
+        """Sorted sim class names this recipe asks for (each one appears in every build)."""
+        out = {"road", "ego"}
+        r, u = self.roads, self.road_users
+        if r.markings or r.crosswalks:
+            out.add("lane_marking")
+        if r.layout == "grid":
+            out.add(self.ground.lot_surface)
+            if r.sidewalk_width > 0:
+                out.add("sidewalk")
+            if r.curb_height > 0:
+                out.add("curb")
+            if r.traffic_lights:
+                out |= {"pole", "traffic_sign"}
+        if r.parking_width > 0 and r.layout == "grid":
+            out.add("parking")
+        if r.verge_width > 0 or self.terrain.relief > 0 or self.terrain.park_relief > 0 or r.layout == "ring":
+            out.add("terrain")
+        if self.ground.parking_lot_fill > 0:
+            out.add("parking")
+        if self.ground.plaza_fill > 0:
+            out.add("other_ground")
+        if self.buildings.frontage_fill > 0:
+            out.add("building")
+        s = self.structures
+        if s.fence_fill > 0 or s.guard_rail:
+            out.add("fence")
+        if s.wall_fill > 0 or s.noise_wall_fill > 0:
+            out.add("wall")
+        if s.median_barrier or s.barrier_per_km > 0 or s.construction_zones > 0:
+            out.add("barrier")
+        if s.construction_zones > 0:
+            out |= {"traffic_cone", "construction_vehicle"}
+        v = self.vegetation
+        if v.street_tree_per_km > 0 or v.tree_per_ha > 0:
+            out |= {"vegetation", "trunk"}
+        if v.bush_per_ha > 0 or v.hedge_fill > 0:
+            out.add("vegetation")
+        f = self.furniture
+        if f.street_light_per_km > 0:
+            out.add("pole")
+        if f.sign_per_km > 0:
+            out |= {"pole", "traffic_sign"}
+        if f.cone_per_km > 0:
+            out.add("traffic_cone")
+        for name in ("car", "truck", "bus", "construction_vehicle", "motorcycle", "bicycle", "pedestrian"):
+            users: _Users = getattr(u, name)
+            if users.moving_per_km > 0 or users.parked_fill > 0:
+                out.add(name)
+        if u.pedestrian.standing_per_km > 0:
+            out.add("pedestrian")
+        if u.trailer.moving_per_km > 0 or u.trailer.parked_fill > 0:
+            out |= {"trailer", "truck"}
+        if u.motorcycle.moving_per_km > 0:
+            out.add("motorcyclist")
+        if u.bicycle.moving_per_km > 0:
+            out.add("cyclist")
+        for a in self.assets:
+            if a.sim_class is not None:
+                out.add(a.sim_class)
+            out |= {p.sim_class for p in a.class_patterns}
+        return sorted(out)
+
+
+def _loc(loc: tuple[int | str, ...]) -> str:
+    out = ""
+    for part in loc:
+        if isinstance(part, int):
+            out += f"[{part}]"
+        elif str(part).startswith(("function-", "tuple[", "list[")) or part in ("float", "int", "str"):
+            continue
+        else:
+            out += ("." if out else "") + str(part)
+    return out or "(top level)"
+
+
+def format_recipe_error(err: ValidationError, source: str) -> str:
+    """One line: ``source: field.path: what is wrong``."""
+    errors = err.errors(include_url=False)
+    best = max(
+        errors, key=lambda e: (e["type"] not in ("model_type", "tuple_type", "list_type"), len(e["loc"]))
+    )
+    msg = best["msg"].removeprefix("Value error, ")
+    if best["type"] == "extra_forbidden":
+        msg = "unknown key (check its spelling; see scenes/*.yaml for the accepted fields)"
+    elif best["type"] == "missing":
+        msg = "missing required field"
+    more = f" (+{len(errors) - 1} more)" if len(errors) > 1 else ""
+    return f"{source}: {_loc(best['loc'])}: {msg}{more}"
+
+
+def load_recipe_dict(data: Any, source: str = "<recipe>", base_dir: str | Path = ".") -> Recipe:
+    """Validate a parsed YAML mapping; :class:`SpecError` with a one-line message on any problem."""
+    if not isinstance(data, dict):
+        raise SpecError(
+            f"{source}: expected a mapping with keys name, extent, roads, ...; got {type(data).__name__}"
+        )
+    if "base_dir" in data:
+        raise SpecError(f"{source}: base_dir: unknown key (asset paths are relative to the recipe's folder)")
+    try:
+        return Recipe.model_validate({**data, "base_dir": str(base_dir)})
+    except ValidationError as err:
+        raise SpecError(format_recipe_error(err, source)) from None
+
+
+def load_recipe(name_or_path: str | Path | Recipe) -> Recipe:
+    """Load a recipe from a preset name (``urban``, ``suburban``, ``highway``) or a YAML path."""
+    if isinstance(name_or_path, Recipe):
+        return name_or_path
+    from ..presets import resolve
+
+    path = resolve("scenes", name_or_path)
+    return load_recipe_dict(load_yaml_file(path), str(path), path.resolve().parent)
+
+
+def asset_path(recipe: Recipe, index: int) -> Path:
+    """Absolute path of ``recipe.assets[index].file`` (relative paths resolve against the recipe folder)."""
+    p = Path(recipe.assets[index].file)
+    return p if p.is_absolute() else Path(recipe.base_dir or ".") / p

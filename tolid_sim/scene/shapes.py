@@ -1,0 +1,641 @@
+"""Procedural shapes made of primitives: vehicles, people, riders, trees, street furniture, buildings.
+
+Every function returns a :class:`Shape`: its :class:`~tolid_sim.scene.parts.Part`s in the object frame
+and its 3D box. Object frames: vehicles x forward, y left, z up, origin at the rear-axle centre on the
+ground; everything else has its origin at the footprint centre on the ground. Sizes in metres, colours
+as RGB 0-255 (converted to rgba in [0, 1] here).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .parts import Part, axis_quat, box, quat_mul
+
+RGBi = tuple[int, int, int]
+Q_WHEEL = axis_quat("x", math.pi / 2)  # cylinder axis (z) -> y: a wheel rolling along x
+
+
+@dataclass(frozen=True)
+class Shape:
+    """An object's parts, its box size (l, w, h) and the box centre in the object frame."""
+
+    parts: list[Part]
+    size: tuple[float, float, float]
+    box_offset: tuple[float, float, float]
+
+
+def rgba(c: RGBi | tuple[float, float, float], alpha: float = 1.0) -> tuple[float, float, float, float]:
+    return (c[0] / 255.0, c[1] / 255.0, c[2] / 255.0, alpha)
+
+
+def _jitter(rng: np.random.Generator, c: RGBi, amount: int = 12) -> RGBi:
+    d = rng.integers(-amount, amount + 1, 3)
+    return tuple(int(np.clip(v + dv, 0, 255)) for v, dv in zip(c, d, strict=True))  # type: ignore[return-value]
+
+
+def _wheels(
+    cls: str, xs: list[float], half_track: float, radius: float, width: float, refl: float = 0.06
+) -> list[Part]:
+    return [
+        Part(
+            "cylinder",
+            cls,
+            (x, s * half_track, radius),
+            (radius, width / 2, 0.0),
+            quat=Q_WHEEL,
+            material="rubber",
+            rgba=rgba((22, 22, 24)),
+            reflectivity=refl,
+        )
+        for x in xs
+        for s in (-1.0, 1.0)
+    ]
+
+
+# --- vehicles ---
+
+
+def car(rng: np.random.Generator, length: float, width: float, height: float, colour: RGBi) -> Shape:
+    """A car: lower body, glass cabin (sedan, hatchback, SUV or van proportions) and four wheels."""
+    kind = rng.choice(["sedan", "hatch", "suv", "van"], p=[0.4, 0.25, 0.25, 0.1])
+    ro = 0.21 * length
+    wr = float(rng.uniform(0.3, 0.36)) if kind != "suv" else float(rng.uniform(0.35, 0.4))
+    paint = dict(
+        material="car_paint", rgba=rgba(_jitter(rng, colour, 8)), reflectivity=float(rng.uniform(0.3, 0.55))
+    )
+    glass = dict(material="glass", rgba=rgba((30, 40, 50)), reflectivity=0.08)
+    x0 = -ro
+    belt = height * (0.55 if kind != "van" else 0.5)
+    parts = [
+        box(
+            "car",
+            (x0 + length / 2, 0.0, (0.22 + belt) / 2),
+            (length / 2, width / 2, (belt - 0.22) / 2),
+            **paint,
+        )
+    ]
+    if kind == "van":
+        cab_l, cab_x = 0.82 * length, x0 + 0.41 * length
+    elif kind == "hatch":
+        cab_l, cab_x = 0.55 * length, x0 + 0.36 * length
+    elif kind == "suv":
+        cab_l, cab_x = 0.62 * length, x0 + 0.4 * length
+    else:
+        cab_l, cab_x = 0.48 * length, x0 + 0.45 * length
+    parts.append(
+        box(
+            "car",
+            (cab_x, 0.0, (belt + height) / 2),
+            (cab_l / 2, width / 2 - 0.07, (height - belt) / 2),
+            **glass,
+        )
+    )
+    parts.append(box("car", (cab_x, 0.0, height - 0.03), (cab_l / 2 - 0.1, width / 2 - 0.09, 0.035), **paint))
+    wheelbase = length - ro - 0.18 * length
+    parts += _wheels("car", [0.0, wheelbase], width / 2 - 0.2, wr, 0.22)
+    return Shape(parts, (length, width, height), (length / 2 - ro, 0.0, height / 2))
+
+
+def truck(rng: np.random.Generator, length: float, width: float, height: float, colour: RGBi) -> Shape:
+    """A rigid truck: cab, cargo box, chassis and six wheels."""
+    ro = 0.2 * length
+    cab_l = float(rng.uniform(1.9, 2.3))
+    paint = dict(material="car_paint", rgba=rgba(_jitter(rng, colour)), reflectivity=0.45)
+    cargo = dict(material="metal", rgba=rgba(_jitter(rng, (215, 215, 210), 25)), reflectivity=0.5)
+    front = length - ro
+    cab_h = min(height, 2.9)
+    parts = [
+        box(
+            "truck",
+            (front - cab_l / 2, 0.0, (0.6 + cab_h) / 2),
+            (cab_l / 2, width / 2 - 0.05, (cab_h - 0.6) / 2),
+            **paint,
+        ),
+        box(
+            "truck",
+            (front - 0.05, 0.0, cab_h - 0.6),
+            (0.06, width / 2 - 0.15, 0.35),
+            material="glass",
+            rgba=rgba((30, 40, 50)),
+            reflectivity=0.08,
+        ),
+        box(
+            "truck",
+            ((-ro + front - cab_l - 0.2) / 2, 0.0, (1.0 + height) / 2),
+            ((front - cab_l - 0.2 + ro) / 2, width / 2, (height - 1.0) / 2),
+            **cargo,
+        ),
+        box(
+            "truck",
+            (length / 2 - ro, 0.0, 0.7),
+            (length / 2 - 0.2, width / 2 - 0.3, 0.15),
+            material="metal",
+            rgba=rgba((40, 40, 42)),
+            reflectivity=0.2,
+        ),
+    ]
+    parts += _wheels(
+        "truck", [0.0, -1.3 if length > 8 else 1.3, front - cab_l / 2 - 0.2], width / 2 - 0.3, 0.5, 0.35
+    )
+    return Shape(parts, (length, width, height), (length / 2 - ro, 0.0, height / 2))
+
+
+def bus(rng: np.random.Generator, length: float, width: float, height: float, colour: RGBi) -> Shape:
+    """A city bus: body, a window band all round and four wheels."""
+    ro = 0.27 * length
+    paint = dict(material="car_paint", rgba=rgba(_jitter(rng, colour)), reflectivity=0.45)
+    x0 = -ro
+    parts = [
+        box(
+            "bus",
+            (x0 + length / 2, 0.0, (0.35 + height) / 2),
+            (length / 2, width / 2, (height - 0.35) / 2),
+            **paint,
+        ),
+        box(
+            "bus",
+            (x0 + length / 2 + 0.1, 0.0, height * 0.62),
+            (length / 2 - 0.05, width / 2 + 0.015, height * 0.16),
+            material="glass",
+            rgba=rgba((25, 32, 40)),
+            reflectivity=0.08,
+        ),
+    ]
+    parts += _wheels("bus", [0.0, length - ro - 0.22 * length], width / 2 - 0.3, 0.5, 0.35)
+    return Shape(parts, (length, width, height), (length / 2 - ro, 0.0, height / 2))
+
+
+def tractor(rng: np.random.Generator, width: float, colour: RGBi) -> Shape:
+    """A semi-trailer tractor (class truck): cab, chassis with fifth wheel, four wheels."""
+    length, height = float(rng.uniform(5.8, 6.6)), float(rng.uniform(3.3, 3.8))
+    ro = 1.0
+    paint = dict(material="car_paint", rgba=rgba(_jitter(rng, colour)), reflectivity=0.45)
+    front = length - ro
+    parts = [
+        box("truck", (front - 1.2, 0.0, (0.7 + height) / 2), (1.2, width / 2, (height - 0.7) / 2), **paint),
+        box(
+            "truck",
+            (front - 0.02, 0.0, height * 0.72),
+            (0.05, width / 2 - 0.15, 0.4),
+            material="glass",
+            rgba=rgba((30, 40, 50)),
+            reflectivity=0.08,
+        ),
+        box(
+            "truck",
+            (length / 2 - ro, 0.0, 0.8),
+            (length / 2, width / 2 - 0.4, 0.2),
+            material="metal",
+            rgba=rgba((40, 40, 42)),
+            reflectivity=0.2,
+        ),
+    ]
+    parts += _wheels("truck", [0.0, front - 1.4], width / 2 - 0.3, 0.5, 0.35)
+    return Shape(parts, (length, width, height), (length / 2 - ro, 0.0, height / 2))
+
+
+def trailer(rng: np.random.Generator, length: float, width: float, height: float) -> Shape:
+    """A semi-trailer box on a rear bogie; its frame origin is the bogie centre (the rear axle)."""
+    ro = 1.6
+    cargo = dict(material="metal", rgba=rgba(_jitter(rng, (205, 205, 200), 30)), reflectivity=0.5)
+    x0 = -ro
+    parts = [
+        box(
+            "trailer",
+            (x0 + length / 2, 0.0, (1.2 + height) / 2),
+            (length / 2, width / 2, (height - 1.2) / 2),
+            **cargo,
+        ),
+        box(
+            "trailer",
+            (length - ro - 1.4, 0.0, 0.75),
+            (0.08, 0.6, 0.45),
+            material="metal",
+            rgba=rgba((50, 50, 50)),
+            reflectivity=0.2,
+        ),
+    ]
+    parts += _wheels("trailer", [-0.65, 0.65], width / 2 - 0.35, 0.5, 0.35)
+    return Shape(parts, (length, width, height), (length / 2 - ro, 0.0, height / 2))
+
+
+def construction_vehicle(rng: np.random.Generator, length: float, width: float, height: float) -> Shape:
+    """An excavator on tracks: tracks, turntable body, cab, boom, stick and bucket (origin: track centre)."""
+    yellow = dict(material="car_paint", rgba=rgba(_jitter(rng, (230, 170, 20))), reflectivity=0.5)
+    dark = dict(material="rubber", rgba=rgba((35, 35, 35)), reflectivity=0.08)
+    tl = 0.62 * length
+    parts = [
+        box("construction_vehicle", (0.0, s * (width / 2 - 0.3), 0.4), (tl / 2, 0.3, 0.4), **dark)
+        for s in (-1.0, 1.0)
+    ]
+    body_h = 0.45 * height
+    parts.append(
+        box(
+            "construction_vehicle",
+            (-0.3, 0.0, 0.8 + body_h / 2),
+            (tl / 2, width / 2 - 0.05, body_h / 2),
+            **yellow,
+        )
+    )
+    parts.append(
+        box(
+            "construction_vehicle",
+            (0.4, width / 4, height - (height - 0.8 - body_h) / 2),
+            (0.5, width / 4 - 0.05, (height - 0.8 - body_h) / 2),
+            material="glass",
+            rgba=rgba((40, 50, 60)),
+            reflectivity=0.1,
+        )
+    )
+    pitch = float(rng.uniform(0.5, 0.8))
+    boom_l = 0.45 * length
+    q = axis_quat("y", math.pi / 2 - pitch)
+    bx = 0.5 + boom_l / 2 * math.cos(pitch)
+    bz = 0.8 + body_h + boom_l / 2 * math.sin(pitch)
+    parts.append(
+        Part("capsule", "construction_vehicle", (bx, -0.1, bz), (0.18, boom_l / 2, 0.0), quat=q, **yellow)
+    )
+    tip = (0.5 + boom_l * math.cos(pitch), 0.8 + body_h + boom_l * math.sin(pitch))
+    stick_l = min(tip[1] - 0.5, 0.3 * length)
+    parts.append(
+        Part(
+            "capsule",
+            "construction_vehicle",
+            (tip[0] + 0.2, -0.1, tip[1] - stick_l / 2),
+            (0.13, stick_l / 2, 0.0),
+            quat=axis_quat("y", 0.15),
+            **yellow,
+        )
+    )
+    parts.append(
+        box(
+            "construction_vehicle",
+            (tip[0] + 0.45, -0.1, max(0.35, tip[1] - stick_l - 0.1)),
+            (0.35, 0.5, 0.3),
+            **dark,
+        )
+    )
+    reach = max(length / 2, tip[0] + 0.8)
+    size = (reach + tl / 2, width, height)
+    return Shape(parts, size, ((reach - tl / 2) / 2, 0.0, height / 2))
+
+
+def two_wheeler(
+    rng: np.random.Generator, cls: str, length: float, width: float, height: float, colour: RGBi
+) -> Shape:
+    """A bicycle or motorcycle (``cls``): two wheels, frame, handlebar; origin at the rear wheel contact."""
+    motor = cls == "motorcycle"
+    wr = 0.31 if motor else 0.34
+    base = length - 2 * wr
+    paint = dict(
+        material="car_paint" if motor else "metal", rgba=rgba(_jitter(rng, colour)), reflectivity=0.4
+    )
+    parts = [
+        Part(
+            "cylinder",
+            cls,
+            (x, 0.0, wr),
+            (wr, 0.06 if motor else 0.018, 0.0),
+            quat=Q_WHEEL,
+            material="rubber",
+            rgba=rgba((20, 20, 20)),
+            reflectivity=0.06,
+        )
+        for x in (0.0, base)
+    ]
+    if motor:
+        parts.append(
+            Part("ellipsoid", cls, (base / 2, 0.0, wr + 0.25), (base / 2 + 0.1, width / 4, 0.25), **paint)
+        )
+    else:
+        q = axis_quat("y", math.pi / 2)
+        parts.append(
+            Part("capsule", cls, (base / 2, 0.0, wr + 0.3), (0.025, base / 2 - 0.05, 0.0), quat=q, **paint)
+        )
+        q2 = axis_quat("y", math.pi / 4)
+        parts.append(
+            Part("capsule", cls, (base * 0.35, 0.0, wr + 0.12), (0.025, 0.32, 0.0), quat=q2, **paint)
+        )
+    bar_z = height - 0.1 if motor else wr + 0.55
+    parts.append(
+        Part(
+            "capsule",
+            cls,
+            (base - 0.1, 0.0, bar_z),
+            (0.02, width / 2 - 0.03, 0.0),
+            quat=Q_WHEEL,
+            material="metal",
+            rgba=rgba((60, 60, 60)),
+            reflectivity=0.4,
+        )
+    )
+    return Shape(parts, (length, width, height), (base / 2, 0.0, height / 2))
+
+
+def rider(rng: np.random.Generator, cls: str, bike_length: float, clothing: RGBi, helmet: bool) -> Shape:
+    """A rider (cyclist or motorcyclist) sitting over a two-wheeler of ``bike_length`` (same frame)."""
+    wr = 0.31 if cls == "motorcyclist" else 0.34
+    base = bike_length - 2 * wr
+    seat = (base * 0.35, wr + (0.55 if cls == "motorcyclist" else 0.6))
+    torso = float(rng.uniform(0.55, 0.65))
+    lean = 0.35 if cls == "cyclist" else 0.25
+    cloth = dict(material="fabric", rgba=rgba(_jitter(rng, clothing)), reflectivity=0.3)
+    tx = seat[0] + torso / 2 * math.sin(lean)
+    tz = seat[1] + torso / 2 * math.cos(lean)
+    parts = [
+        Part("capsule", cls, (tx, 0.0, tz), (0.17, torso / 2 - 0.1, 0.0), quat=axis_quat("y", lean), **cloth),
+        Part(
+            "sphere",
+            cls,
+            (seat[0] + torso * math.sin(lean) + 0.05, 0.0, seat[1] + torso * math.cos(lean) + 0.15),
+            (0.13 if helmet else 0.11, 0.0, 0.0),
+            material="fabric" if helmet else "skin",
+            rgba=rgba((40, 40, 45)) if helmet else rgba(_jitter(rng, (200, 160, 130), 40)),
+            reflectivity=0.3,
+        ),
+    ]
+    for s in (-1.0, 1.0):
+        parts.append(
+            Part(
+                "capsule",
+                cls,
+                (seat[0] + 0.2, s * 0.14, seat[1] - 0.3),
+                (0.07, 0.3, 0.0),
+                quat=axis_quat("y", 0.5),
+                material="fabric",
+                rgba=rgba((40, 40, 50)),
+                reflectivity=0.25,
+            )
+        )
+    top = seat[1] + torso + 0.3
+    return Shape(parts, (0.9, 0.55, top), (seat[0] + 0.15, 0.0, top / 2))
+
+
+def pedestrian(rng: np.random.Generator, height: float, width: float, clothing: tuple[RGBi, RGBi]) -> Shape:
+    """A standing or walking person: legs, torso, arms and head (origin: between the feet)."""
+    top, bottom = clothing
+    skin = rgba(_jitter(rng, (200, 160, 130), 45))
+    leg = 0.47 * height
+    torso = 0.3 * height
+    head_r = 0.065 * height
+    cloth_t = dict(material="fabric", rgba=rgba(_jitter(rng, top)), reflectivity=0.3)
+    cloth_b = dict(material="fabric", rgba=rgba(_jitter(rng, bottom)), reflectivity=0.25)
+    hip = 0.1 * width / 0.55
+    stride = float(rng.uniform(-0.2, 0.2))
+    parts = [
+        Part(
+            "capsule",
+            "pedestrian",
+            (s * stride * 0.5, side * hip, leg / 2),
+            (0.065, leg / 2 - 0.065, 0.0),
+            quat=axis_quat("y", s * stride),
+            **cloth_b,
+        )
+        for s, side in ((1.0, -1.0), (-1.0, 1.0))
+    ]
+    parts.append(
+        Part(
+            "capsule",
+            "pedestrian",
+            (0.0, 0.0, leg + torso / 2),
+            (width * 0.3, torso / 2 - width * 0.2, 0.0),
+            **cloth_t,
+        )
+    )
+    for side in (-1.0, 1.0):
+        parts.append(
+            Part(
+                "capsule",
+                "pedestrian",
+                (0.0, side * (width / 2 - 0.05), leg + torso * 0.55),
+                (0.045, torso * 0.4, 0.0),
+                quat=axis_quat("x", side * 0.08),
+                **cloth_t,
+            )
+        )
+    parts.append(
+        Part(
+            "sphere",
+            "pedestrian",
+            (0.02, 0.0, height - head_r),
+            (head_r, 0.0, 0.0),
+            material="skin",
+            rgba=skin,
+            reflectivity=0.3,
+        )
+    )
+    return Shape(parts, (0.5, width, height), (0.0, 0.0, height / 2))
+
+
+# --- nature and furniture ---
+
+
+def tree(rng: np.random.Generator, trunk_h: float, canopy_r: float, foliage: RGBi, conifer: bool) -> Shape:
+    """A tree: trunk (class trunk) and one to three canopy ellipsoids (class vegetation)."""
+    trunk_r = 0.1 + 0.05 * canopy_r
+    leaves = dict(material="foliage", rgba=rgba(_jitter(rng, foliage, 18)), reflectivity=0.4)
+    parts = [
+        Part(
+            "cylinder",
+            "trunk",
+            (0.0, 0.0, trunk_h / 2 - 0.2),
+            (trunk_r, trunk_h / 2 + 0.2, 0.0),
+            material="bark",
+            rgba=rgba(_jitter(rng, (95, 70, 50), 15)),
+            reflectivity=0.25,
+        )
+    ]
+    if conifer:
+        h = canopy_r * float(rng.uniform(2.5, 3.5))
+        n = 3
+        for k in range(n):
+            r = canopy_r * (1.0 - 0.28 * k)
+            z = trunk_h * 0.6 + h * (0.25 + 0.27 * k)
+            parts.append(Part("ellipsoid", "vegetation", (0.0, 0.0, z), (r, r, h * 0.28), **leaves))
+        top = trunk_h * 0.6 + h * (0.25 + 0.27 * (n - 1)) + h * 0.28
+    else:
+        n = int(rng.integers(1, 4))
+        top = 0.0
+        for k in range(n):
+            r = canopy_r * float(rng.uniform(0.7, 1.0))
+            dx, dy = (rng.uniform(-0.35, 0.35, 2) * canopy_r) if k else (0.0, 0.0)
+            rz = r * float(rng.uniform(0.7, 1.0))
+            z = trunk_h + rz * 0.8 + (rng.uniform(-0.2, 0.3) * canopy_r if k else 0.0)
+            parts.append(
+                Part(
+                    "ellipsoid",
+                    "vegetation",
+                    (float(dx), float(dy), float(z)),
+                    (r, r * float(rng.uniform(0.85, 1.0)), rz),
+                    **leaves,
+                )
+            )
+            top = max(top, float(z + rz))
+    return Shape(parts, (2 * canopy_r, 2 * canopy_r, top), (0.0, 0.0, top / 2))
+
+
+def bush(rng: np.random.Generator, radius: float, foliage: RGBi) -> Shape:
+    leaves = dict(material="foliage", rgba=rgba(_jitter(rng, foliage, 20)), reflectivity=0.4)
+    h = radius * float(rng.uniform(0.6, 1.0))
+    parts = [
+        Part(
+            "ellipsoid",
+            "vegetation",
+            (0.0, 0.0, h * 0.7),
+            (radius, radius * float(rng.uniform(0.7, 1.0)), h),
+            **leaves,
+        )
+    ]
+    return Shape(parts, (2 * radius, 2 * radius, 1.7 * h), (0.0, 0.0, 0.85 * h))
+
+
+def street_light(rng: np.random.Generator, height: float) -> Shape:
+    """A lamp post facing +y (toward the road when the frame's y points there): pole, arm and lamp."""
+    metal = dict(material="metal", rgba=rgba((90, 95, 100)), reflectivity=0.45)
+    arm = float(rng.uniform(1.2, 2.2))
+    parts = [
+        Part("cylinder", "pole", (0.0, 0.0, height / 2), (0.08, height / 2, 0.0), **metal),
+        Part("capsule", "pole", (0.0, arm / 2, height - 0.1), (0.04, arm / 2, 0.0), quat=Q_WHEEL, **metal),
+        box(
+            "pole",
+            (0.0, arm, height - 0.2),
+            (0.25, 0.15, 0.08),
+            material="metal",
+            rgba=rgba((200, 200, 190)),
+            reflectivity=0.5,
+        ),
+    ]
+    return Shape(parts, (0.5, arm + 0.3, height), (0.0, arm / 2, height / 2))
+
+
+def traffic_sign(rng: np.random.Generator) -> Shape:
+    """A sign: pole (class pole) and a round, diamond or rectangular plate facing -x (class traffic_sign)."""
+    h = float(rng.uniform(2.2, 2.8))
+    kind = rng.choice(["round", "diamond", "rect"])
+    colour = [(200, 30, 30), (240, 240, 240), (30, 70, 160), (240, 200, 30)][int(rng.integers(4))]
+    sign = dict(material="sign", rgba=rgba(colour), reflectivity=0.9)
+    parts = [
+        Part(
+            "cylinder",
+            "pole",
+            (0.0, 0.0, h / 2),
+            (0.04, h / 2, 0.0),
+            material="metal",
+            rgba=rgba((150, 150, 155)),
+            reflectivity=0.45,
+        )
+    ]
+    if kind == "round":
+        parts.append(
+            Part(
+                "cylinder",
+                "traffic_sign",
+                (-0.06, 0.0, h),
+                (0.33, 0.015, 0.0),
+                quat=axis_quat("y", math.pi / 2),
+                **sign,
+            )
+        )
+    elif kind == "diamond":
+        q = quat_mul(axis_quat("y", math.pi / 2), axis_quat("z", math.pi / 4))
+        parts.append(Part("box", "traffic_sign", (-0.06, 0.0, h), (0.25, 0.25, 0.015), quat=q, **sign))
+    else:
+        parts.append(box("traffic_sign", (-0.06, 0.0, h + 0.1), (0.015, 0.35, 0.45), **sign))
+    return Shape(parts, (0.3, 0.8, h + 0.55), (0.0, 0.0, (h + 0.55) / 2))
+
+
+def traffic_light(rng: np.random.Generator, arm: float) -> Shape:
+    """A signal mast (class pole) reaching ``arm`` m along +y with its signal heads (class traffic_sign)."""
+    h = float(rng.uniform(5.0, 6.0))
+    metal = dict(material="metal", rgba=rgba((60, 65, 60)), reflectivity=0.4)
+    head = dict(material="metal", rgba=rgba((25, 25, 25)), reflectivity=0.6)
+    parts = [
+        Part("cylinder", "pole", (0.0, 0.0, h / 2), (0.12, h / 2, 0.0), **metal),
+        Part("capsule", "pole", (0.0, arm / 2, h - 0.2), (0.07, arm / 2, 0.0), quat=Q_WHEEL, **metal),
+        box("traffic_sign", (-0.1, arm * 0.95, h - 0.75), (0.15, 0.18, 0.5), **head),
+        box("traffic_sign", (-0.15, 0.0, 2.8), (0.13, 0.15, 0.45), **head),
+    ]
+    return Shape(parts, (0.4, arm + 0.4, h), (0.0, arm / 2, h / 2))
+
+
+def traffic_cone(rng: np.random.Generator, mesh: str) -> Shape:
+    """A cone (``mesh`` asset, 0.7 m tall) on a square base."""
+    orange = dict(material="plastic", rgba=rgba((245, 100, 20)), reflectivity=0.7)
+    parts = [
+        box("traffic_cone", (0.0, 0.0, 0.02), (0.19, 0.19, 0.02), **orange),
+        Part("mesh", "traffic_cone", (0.0, 0.0, 0.04), (1.0, 1.0, 1.0), mesh=mesh, **orange),
+    ]
+    return Shape(parts, (0.38, 0.38, 0.74), (0.0, 0.0, 0.37))
+
+
+def barrier(rng: np.random.Generator, length: float, mesh: str | None = None) -> Shape:
+    """A concrete (Jersey) barrier along x: a ``mesh`` profile or two stacked boxes; 0.8 m tall."""
+    concrete = dict(material="concrete", rgba=rgba(_jitter(rng, (200, 200, 195), 10)), reflectivity=0.4)
+    if mesh is not None:
+        parts = [Part("mesh", "barrier", (0.0, 0.0, 0.0), (1.0, 1.0, 1.0), mesh=mesh, **concrete)]
+    else:
+        parts = [
+            box("barrier", (0.0, 0.0, 0.15), (length / 2, 0.3, 0.15), **concrete),
+            box("barrier", (0.0, 0.0, 0.5), (length / 2, 0.12, 0.3), **concrete),
+        ]
+    return Shape(parts, (length, 0.6, 0.8), (0.0, 0.0, 0.4))
+
+
+def building(
+    rng: np.random.Generator,
+    width: float,
+    depth: float,
+    height: float,
+    colour: RGBi,
+    roof_colour: RGBi,
+    roof: str,
+    tower: bool,
+    facade: str,
+) -> Shape:
+    """A building along x (``width``) and y (``depth``): a box, maybe a narrower upper volume, a roof."""
+    wall = dict(
+        material=facade, rgba=rgba(_jitter(rng, colour, 10)), reflectivity=float(rng.uniform(0.2, 0.45))
+    )
+    parts = [box("building", (0.0, 0.0, height / 2 - 0.2), (width / 2, depth / 2, height / 2 + 0.2), **wall)]
+    top = height
+    if tower and height > 12:
+        th = height * float(rng.uniform(0.3, 0.9))
+        tw, td = width * float(rng.uniform(0.4, 0.7)), depth * float(rng.uniform(0.5, 0.8))
+        dx = float(rng.uniform(-1, 1)) * (width - tw) / 2
+        parts.append(box("building", (dx, 0.0, height + th / 2), (tw / 2, td / 2, th / 2), **wall))
+        top = height + th
+    if roof == "gable":
+        pitch = float(rng.uniform(0.45, 0.65))
+        half = depth / 2 + 0.3
+        slab = half / math.cos(pitch)
+        rise = half * math.tan(pitch)
+        roof_mat = dict(material="roof", rgba=rgba(_jitter(rng, roof_colour, 12)), reflectivity=0.2)
+        for s in (-1.0, 1.0):
+            q = axis_quat("x", -s * pitch)
+            parts.append(
+                Part(
+                    "box",
+                    "building",
+                    (0.0, s * half / 2, height + rise / 2),
+                    (width / 2 + 0.3, slab / 2, 0.08),
+                    quat=q,
+                    **roof_mat,
+                )
+            )
+        top = height + rise
+    else:
+        parts.append(
+            box(
+                "building",
+                (0.0, 0.0, height + 0.05),
+                (width / 2 - 0.4, depth / 2 - 0.4, 0.05),
+                material="roof",
+                rgba=rgba((90, 90, 92)),
+                reflectivity=0.2,
+            )
+        )
+    return Shape(parts, (width, depth, top), (0.0, 0.0, top / 2))
