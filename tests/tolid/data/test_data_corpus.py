@@ -1,0 +1,119 @@
+"""Corpus arguments, checks before training, fixed camera rigs, mixing two formats, collation."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tolid.data import (
+    CorpusSpec,
+    FixedRig,
+    PipelineConfig,
+    collate,
+    open_checked,
+    open_datasets,
+    per_frame_views,
+)
+from tolid.data.synthetic import write_synthetic_corpus
+from tolid_sim.errors import UserError
+from tolid_sim.formats.nuscenes import NuScenesWriter
+
+PIPE = PipelineConfig(knn_k=4, img_size=56, max_points=1000, min_visible=4)
+
+
+@pytest.fixture(scope="module")
+def corpora(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    root = tmp_path_factory.mktemp("corpora")
+    return {
+        "nuscenes": write_synthetic_corpus(root / "ns", frames=3, cameras=2, columns=360),
+        "semantickitti": write_synthetic_corpus(root / "sk", "semantickitti", frames=2, columns=360, seed=1),
+    }
+
+
+def test_parse_corpus_arguments() -> None:
+    spec = CorpusSpec.parse("nuscenes:/data/ns,weight=2.5,rig=dominant,class_set=shared10,name=real")
+    assert spec == CorpusSpec("nuscenes", "/data/ns", 2.5, "dominant", "shared10", "real")
+    assert CorpusSpec.parse("semantickitti:/x").weight == 1.0
+    for bad in (
+        "nuscenes",
+        "kitti:/x",
+        "nuscenes:/x,weight=-1",
+        "nuscenes:/x,colour=red",
+        "nuscenes:/x,weight=a",
+    ):
+        with pytest.raises(UserError):
+            CorpusSpec.parse(bad)
+
+
+def test_unusable_corpora_fail_with_one_line(tmp_path: Path) -> None:
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    no_frames = tmp_path / "no_frames"
+    NuScenesWriter(no_frames, "r", "k", "loc").finalize()
+    blind = write_synthetic_corpus(tmp_path / "blind", frames=1, cameras=0, columns=90)
+    broken = write_synthetic_corpus(tmp_path / "broken", frames=1, cameras=1, columns=90)
+    (broken / "v1.0-sim" / "sample.json").write_text("{not json")
+    cases = {
+        tmp_path / "missing": "not found",
+        empty: "not a nuScenes corpus",
+        no_frames: "",
+        blind: "no cameras",
+        broken: "",
+    }
+    for root, needle in cases.items():
+        with pytest.raises(UserError) as err:
+            open_checked(CorpusSpec("nuscenes", str(root)))
+        msg = str(err.value)
+        assert "\n" not in msg and str(root) in msg and needle in msg, msg
+
+
+def test_fixed_rigs(corpora: dict[str, Path]) -> None:
+    reader = open_checked(CorpusSpec("nuscenes", str(corpora["nuscenes"])))
+    sample = reader.sample(1)
+    frame = {v.channel: v for v in per_frame_views(sample)}
+    dominant = FixedRig.dominant(reader).views(sample)
+    assert [v.channel for v in dominant] == sorted(frame)
+    for v in dominant:  # one calibration in the whole synthetic corpus: the dominant one is it
+        np.testing.assert_allclose(v.K, frame[v.channel].K, atol=1e-5)
+        np.testing.assert_allclose(v.T_cam_from_lidar, frame[v.channel].T_cam_from_lidar, atol=1e-5)
+    preset = FixedRig.from_spec("nuscenes").views(sample)
+    assert len(preset) == 6 and sum(v.image_path is not None for v in preset) == 2  # 4 virtual cameras
+    front = next(v for v in preset if v.channel == "CAM_FRONT")
+    assert front.size == (1600, 900) and front.stored_size == (160, 90)
+    # the synthetic images are the preset's cameras scaled by 0.1: the rig intrinsics are 10x the stored ones
+    np.testing.assert_allclose(front.K[:2, :2], frame["CAM_FRONT"].K[:2, :2] * 10, rtol=1e-6)
+    np.testing.assert_allclose(front.T_cam_from_lidar, frame["CAM_FRONT"].T_cam_from_lidar, atol=1e-6)
+    ds = open_datasets([CorpusSpec("nuscenes", str(corpora["nuscenes"]), rig="nuscenes")], PIPE)
+    item = ds[(0, 0, 3)]
+    assert item["views"][0].image.shape == (3, 56, 56)
+    with pytest.raises(UserError, match="none of the cameras of rig 'semantickitti'"):
+        open_datasets([CorpusSpec("nuscenes", str(corpora["nuscenes"]), rig="semantickitti")], PIPE)
+
+
+def test_two_formats_mix_and_collate(corpora: dict[str, Path]) -> None:
+    specs = [
+        CorpusSpec("nuscenes", str(corpora["nuscenes"])),
+        CorpusSpec.parse(f"semantickitti:{corpora['semantickitti']}"),
+    ]
+    ds = open_datasets(specs, PIPE)
+    info = ds.describe()
+    assert [c["class_set"] for c in info] == ["nuscenes16", "semantickitti19"]
+    # per-corpus intensity standardisation: nuScenes 0..255, KITTI remission 0..1
+    assert info[0]["intensity_mean"] > 10 and info[1]["intensity_mean"] < 1
+    items = [ds[(0, 2, 11)], ds[(1, 1, 12)]]
+    for it in items:
+        assert abs(float(it["feats"][:, 0].mean())) < 1.5
+        assert it["labels"] is not None and it["labels"].max() < 255 or (it["labels"] == 255).any()
+    batch = collate(items, (4, 4))
+    n0, n1 = len(items[0]["coords"]), len(items[1]["coords"])
+    assert batch.feats.shape == (1, 5, n0 + n1) and batch.knn.shape == (1, n0 + n1, 4)
+    assert batch.knn[0, n0:].min() >= n0 and batch.knn[0, :n0].max() < n0
+    assert batch.sample_idx.tolist() == [0] * n0 + [1] * n1
+    assert batch.images is not None and batch.images.shape == (2, 3, 56, 56)
+    index = batch.frustum_index(validate=True)
+    assert index.num_views == 2 and index.mask.any(dim=1).all()
+    v1 = batch.view_idx == 1
+    assert (batch.point_idx[v1] >= n0).all() and (batch.point_idx[~v1] < n0).all()
+    assert batch.labels is not None and batch.labels.shape == (n0 + n1,)

@@ -1,0 +1,239 @@
+"""Datasets over the corpus readers: one LiDAR sweep with its calibrated camera views per item.
+
+An item is built from ``(corpus, sample index, seed)`` alone (the key a
+:class:`~tolid.data.mixing.MixedBatchSampler` yields), so the data order and every random draw are a
+function of the run seed, which makes resuming exact and loader workers interchangeable:
+
+1. read the sample; augment the points (:mod:`tolid.data.augment`) and update the calibrations;
+2. voxelise the augmented points (one point per ``voxel_size`` voxel, :func:`~tolid.data.voxel.voxelize`)
+   and keep at most ``max_points`` of them, those nearest a random point;
+3. features ``(intensity standardised per corpus, x, y, z, range)`` and the kNN graph (scipy cKDTree);
+4. pair with camera views (:func:`~tolid.data.pairing.pair_view`): in ``"one"`` mode one view drawn among
+   those that see at least ``min_visible`` points (the paper's distillation), in ``"all"`` mode every view.
+
+A sample with too few points or no usable view is replaced by the next sample of its corpus (same seed
+stream), up to ``max_retries`` times.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import torch
+
+from tolid.models.waffleiron import knn_indices
+from tolid_sim.classes import label_map
+from tolid_sim.errors import UserError
+
+from .augment import AugmentParams, apply_augmentation, camera_from_augmented, sample_augmentation
+from .calib import FixedRig, camera_views
+from .corpus import DEFAULT_CLASS_SET, CorpusSpec, intensity_stats, make_rig, open_checked
+from .pairing import PairedView, load_crop, pair_view
+from .voxel import nearest_point_cap, voxelize
+
+__all__ = ["PipelineConfig", "CorpusDataset", "MixedDataset", "Key", "open_datasets"]
+
+Key = tuple[int, int, int]
+"""``(corpus id, sample index, seed)``."""
+
+
+@dataclass(frozen=True)
+class PipelineConfig:
+    """Per-sample processing.
+
+    Attributes:
+        voxel_size: voxel edge in metres (0.1).
+        max_points: cap on the voxelised points (nearest a random point), None for no cap.
+        knn_k: neighbours per point (the model's ``knn_k``).
+        img_size: side ``S`` of the model image in pixels (518 in the paper).
+        patch_size: ViT patch size in pixels (14).
+        min_depth: a point is seen by a camera only beyond this depth (metres, 1.0 as in ScaLR).
+        crop: ``"tight"`` (paper), ``"square"`` or ``"full"`` (see :func:`~tolid.data.pairing.crop_box`).
+        min_crop: minimum crop side in source pixels.
+        min_visible: a view needs at least this many visible points to be drawn.
+        views: ``"one"`` (one random view, pretraining) or ``"all"``.
+        load_images: load and crop the images (the student alone needs only the incidences).
+        augment: augmentation parameters, None for none (evaluation).
+        random_voxel: keep a random point per voxel (else the first one).
+        min_points: fewer voxelised points than this and the sample is replaced.
+        max_retries: replacement attempts before giving up.
+    """
+
+    voxel_size: float = 0.1
+    max_points: int | None = 20000
+    knn_k: int = 16
+    img_size: int = 518
+    patch_size: int = 14
+    min_depth: float = 1.0
+    crop: str = "tight"
+    min_crop: int = 28
+    min_visible: int = 1
+    views: str = "one"
+    load_images: bool = True
+    augment: AugmentParams | None = field(default_factory=AugmentParams)
+    random_voxel: bool = True
+    min_points: int = 32
+    max_retries: int = 16
+
+
+class CorpusDataset:
+    """One corpus: its reader, intensity statistics, fixed rig (or None) and label map."""
+
+    def __init__(
+        self,
+        spec: CorpusSpec,
+        reader,
+        pipeline: PipelineConfig,
+        intensity: tuple[float, float],
+        rig: FixedRig | None = None,
+    ) -> None:
+        self.spec = spec
+        self.reader = reader
+        self.pipeline = pipeline
+        self.intensity = (float(intensity[0]), float(intensity[1]))
+        self.rig = rig
+        self.class_set = spec.class_set or DEFAULT_CLASS_SET[reader.label_space]
+        self.lut = label_map(reader.label_space, self.class_set)
+
+    def __len__(self) -> int:
+        return len(self.reader)
+
+    def item(self, index: int, seed: int) -> dict[str, Any]:
+        """The processed sample ``index`` (or a replacement), drawn with ``seed``."""
+        n = len(self.reader)
+        for attempt in range(self.pipeline.max_retries + 1):
+            i = (index + attempt) % n
+            out = self._build(i, np.random.default_rng([seed, attempt]))
+            if out is not None:
+                return out
+        raise RuntimeError(
+            f"{self.spec.root}: samples {index}..{index + self.pipeline.max_retries} (mod {n}) all lack "
+            f"enough points (>= {self.pipeline.min_points}) or a camera view seeing them"
+        )
+
+    def _build(self, index: int, rng: np.random.Generator) -> dict[str, Any] | None:
+        cfg = self.pipeline
+        sample = self.reader.sample(index)
+        lidar = sample.lidar
+        A = sample_augmentation(rng, cfg.augment) if cfg.augment is not None else np.eye(4)
+        points = apply_augmentation(A, lidar.points)
+        keep, inverse = voxelize(points, cfg.voxel_size, rng if cfg.random_voxel else None)
+        cap = nearest_point_cap(points[keep], cfg.max_points, rng) if cfg.max_points else None
+        if cap is not None:
+            remap = np.full(len(keep), -1, dtype=np.int64)
+            remap[cap] = np.arange(len(cap))
+            keep, inverse = keep[cap], remap[inverse]
+        if len(keep) < max(cfg.min_points, cfg.knn_k + 1):
+            return None
+        xyz = points[keep]
+        views = self._pair(sample, xyz, A, rng)
+        if views is None:
+            return None
+        mean, std = self.intensity
+        intensity = (np.asarray(lidar.intensity, np.float32)[keep] - mean) / std
+        feats = np.concatenate([intensity[:, None], xyz, np.linalg.norm(xyz, axis=1, keepdims=True)], axis=1)
+        labels = point_labels = None
+        if lidar.labels is not None:
+            point_labels = self.lut[np.asarray(lidar.labels, dtype=np.int64)]
+            labels = point_labels[keep]
+        return {
+            "token": sample.token,
+            "sample_index": index,
+            "coords": np.ascontiguousarray(xyz, dtype=np.float32),
+            "feats": feats.astype(np.float32),
+            "knn": knn_indices(xyz, cfg.knn_k).numpy(),
+            "keep": keep,
+            "inverse": inverse,
+            "labels": labels,
+            "point_labels": point_labels,
+            "T_aug_from_lidar": A,
+            "views": views,
+        }
+
+    def _pair(
+        self, sample, xyz: np.ndarray, A: np.ndarray, rng: np.random.Generator
+    ) -> list[PairedView] | None:
+        cfg = self.pipeline
+        calibs = camera_views(sample, self.rig)
+        if cfg.load_images:
+            calibs = [c for c in calibs if c.image_path is not None]
+        if not calibs:
+            return None
+
+        def pair(c, load: bool) -> PairedView | None:
+            return pair_view(
+                xyz, c, camera_from_augmented(c.T_cam_from_lidar, A), cfg.img_size, cfg.patch_size,
+                cfg.crop, cfg.min_depth, cfg.min_crop, load_image=load,
+            )  # fmt: skip
+
+        if cfg.views == "all":
+            out = [pair(c, cfg.load_images) for c in calibs]
+            kept = [v for v in out if v is not None]
+            return kept or None
+        for j in rng.permutation(len(calibs)):
+            view = pair(calibs[int(j)], False)
+            if view is not None and len(view.point_idx) >= cfg.min_visible:
+                if cfg.load_images:
+                    view.image = load_crop(calibs[int(j)], view.box, cfg.img_size)
+                return [view]
+        return None
+
+
+class MixedDataset(torch.utils.data.Dataset):
+    """Several corpora addressed by keys ``(corpus id, sample index, seed)``."""
+
+    def __init__(self, corpora: list[CorpusDataset]) -> None:
+        self.corpora = corpora
+
+    @property
+    def sizes(self) -> list[int]:
+        return [len(c) for c in self.corpora]
+
+    @property
+    def weights(self) -> list[float]:
+        return [c.spec.weight for c in self.corpora]
+
+    def __len__(self) -> int:
+        return sum(self.sizes)
+
+    def __getitem__(self, key: Key) -> dict[str, Any]:
+        corpus, index, seed = key
+        out = self.corpora[corpus].item(int(index), int(seed))
+        out["corpus"] = int(corpus)
+        return out
+
+    def describe(self) -> list[dict[str, Any]]:
+        """Per corpus: spec, size, intensity statistics, class set and rig (for the run record)."""
+        return [
+            {
+                **c.spec.to_dict(),
+                "samples": len(c),
+                "intensity_mean": c.intensity[0],
+                "intensity_std": c.intensity[1],
+                "class_set": c.class_set,
+                "rig_cameras": None if c.rig is None else c.rig.channels,
+                "has_labels": bool(getattr(c.reader, "has_labels", False)),
+            }
+            for c in self.corpora
+        ]
+
+
+def open_datasets(
+    specs: list[CorpusSpec],
+    pipeline: PipelineConfig,
+    intensity: list[tuple[float, float]] | None = None,
+    stat_samples: int = 8,
+) -> MixedDataset:
+    """Open and check every corpus (:func:`~tolid.data.corpus.open_checked`), compute (or reuse, e.g. on
+    resume) the per-corpus intensity statistics, build the fixed rigs."""
+    if not specs:
+        raise UserError("no training data: pass --data KIND:DIR (e.g. --data nuscenes:/data/nuscenes)")
+    corpora = []
+    for k, spec in enumerate(specs):
+        reader = open_checked(spec)
+        rig = make_rig(spec, reader)
+        stats = intensity[k] if intensity is not None else intensity_stats(reader, stat_samples)
+        corpora.append(CorpusDataset(spec, reader, pipeline, stats, rig))
+    return MixedDataset(corpora)

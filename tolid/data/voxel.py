@@ -1,0 +1,56 @@
+"""Voxelisation of a LiDAR sweep: one point per voxel, and every original point's voxel point.
+
+Coordinates are metres in whatever frame the caller uses (the training pipeline voxelises the augmented
+LiDAR frame, so the voxel size is fixed in the units the network sees).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["voxelize", "nearest_point_cap"]
+
+
+def voxelize(
+    points: np.ndarray, voxel_size: float, rng: np.random.Generator | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Keep one point per ``voxel_size`` cubic voxel.
+
+    Args:
+        points: ``(N, 3)`` coordinates in metres.
+        voxel_size: voxel edge in metres (0.1 in the paper); voxel ``floor(p / voxel_size)``.
+        rng: with a generator, the point kept in each voxel is drawn at random (training); without, the
+            first point of the voxel in the input order is kept (evaluation, deterministic).
+
+    Returns:
+        ``keep (M,) int64``: indices into ``points`` of the kept points (one per occupied voxel, in
+        increasing voxel-key order), and ``inverse (N,) int64``: for every original point the row in
+        ``keep`` of its voxel's point, so ``points[keep][inverse]`` is each point's representative and a
+        per-voxel prediction ``pred[inverse]`` is the per-point one.
+    """
+    pts = np.asarray(points)
+    if pts.ndim != 2 or pts.shape[1] != 3:
+        raise ValueError(f"points must be (N, 3), got {pts.shape}")
+    n = pts.shape[0]
+    if n == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    if voxel_size <= 0:
+        raise ValueError(f"voxel_size must be positive, got {voxel_size}")
+    order = rng.permutation(n) if rng is not None else np.arange(n)
+    cells = np.floor(pts[order].astype(np.float64) / voxel_size).astype(np.int64)
+    _, first, inv_sorted = np.unique(cells, axis=0, return_index=True, return_inverse=True)
+    keep = order[first]
+    inverse = np.empty(n, dtype=np.int64)
+    inverse[order] = inv_sorted.reshape(-1)
+    return keep.astype(np.int64), inverse
+
+
+def nearest_point_cap(points: np.ndarray, max_points: int, rng: np.random.Generator) -> np.ndarray | None:
+    """Indices of the ``max_points`` points nearest (3D Euclidean) a point drawn at random, or ``None`` when
+    there are at most ``max_points`` points (keep all). The result is sorted (input order kept)."""
+    n = points.shape[0]
+    if n <= max_points:
+        return None
+    centre = points[int(rng.integers(n))]
+    d2 = ((points - centre) ** 2).sum(axis=1)
+    return np.sort(np.argpartition(d2, max_points - 1)[:max_points]).astype(np.int64)

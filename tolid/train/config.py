@@ -1,0 +1,307 @@
+"""Pretraining run configuration: YAML presets (``tiny``, ``paper``) or files, ``key=value`` overrides.
+
+Top-level keys are the optimisation and run settings; ``model`` holds a preset name
+(``preset: tiny|paper``, :meth:`TolidConfig.tiny` / :meth:`TolidConfig.paper`) plus any
+:class:`~tolid.models.TolidConfig` field; ``data`` and ``augment`` configure the pipeline. Overrides use
+the same names, dotted for the sections: ``max_steps=20 lr=1e-3 data.max_points=4000 model.wi_depth=8``;
+values are parsed as YAML. Every problem is a one-line :class:`~tolid_sim.errors.UserError`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from importlib import resources
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from tolid.data.augment import AugmentParams
+from tolid.data.corpus import CorpusSpec
+from tolid.data.dataset import PipelineConfig
+from tolid.models import TolidConfig, WaffleIronGrids
+from tolid.models.vit import VIT_CONFIGS
+from tolid_sim.errors import UserError, load_yaml_file
+from tolid_sim.spec import format_validation_error
+
+__all__ = [
+    "PretrainConfig",
+    "DataSection",
+    "AugmentSection",
+    "PRESETS",
+    "RESUME_MUTABLE",
+    "load_config",
+    "apply_overrides",
+    "config_diff",
+]
+
+PRESETS = ("tiny", "paper")
+MODEL_PRESET_KEY = "preset"
+RESUME_MUTABLE = frozenset(
+    {
+        "stop_at",
+        "checkpoint_every",
+        "keep_checkpoints",
+        "log_every",
+        "progress",
+        "threads",
+        "data.num_workers",
+    }
+)
+"""Keys that may differ between a run and its ``--resume`` (they do not change the computation)."""
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class DataSection(_Strict):
+    """Data pipeline settings (see :class:`tolid.data.PipelineConfig`).
+
+    ``corpora``: list of ``{kind, root, weight, rig, class_set, name}`` (``--data`` replaces it);
+    ``samples_per_epoch``: slots per epoch (default: all samples of all corpora);
+    ``intensity_stat_samples``: samples per corpus for the intensity mean and std.
+    """
+
+    corpora: list[dict[str, Any]] = []
+    voxel_size: float = Field(0.1, gt=0)
+    max_points: int | None = Field(20000, gt=0)
+    min_depth: float = Field(1.0, ge=0)
+    crop: Literal["tight", "square", "full"] = "tight"
+    min_crop: int = Field(28, ge=1)
+    min_visible: int = Field(8, ge=1)
+    min_points: int = Field(32, ge=1)
+    max_retries: int = Field(16, ge=0)
+    num_workers: int = Field(4, ge=0)
+    samples_per_epoch: int | None = Field(None, gt=0)
+    intensity_stat_samples: int = Field(8, ge=1)
+
+
+class AugmentSection(_Strict):
+    """Point augmentations: rotation about z, XY flips, isotropic scale ``1 +- scale``."""
+
+    enabled: bool = True
+    rotate_z: bool = True
+    flip_xy: bool = True
+    scale: float = Field(0.1, ge=0, lt=1)
+
+
+class PretrainConfig(_Strict):
+    """A pretraining run.
+
+    ``batch_size`` is global (split evenly over the processes); ``epochs`` x (samples per epoch //
+    batch_size) steps, or ``max_steps`` when set (the schedules span the total); ``stop_at`` stops early
+    (checkpointing) without changing the schedules, e.g. to split a run into jobs. The learning rate warms up
+    linearly over ``warmup_frac`` of the steps to ``lr``, then follows a cosine to ``min_lr``.
+    ``precision``: ``auto`` = bf16 autocast on a GPU that supports it (else fp16), fp32 on CPU.
+    """
+
+    name: str = "custom"
+    model: dict[str, Any] = {MODEL_PRESET_KEY: "tiny"}
+    data: DataSection = DataSection()
+    augment: AugmentSection = AugmentSection()
+    epochs: int = Field(25, ge=1)
+    batch_size: int = Field(16, ge=1)
+    lr: float = Field(5e-4, gt=0)
+    min_lr: float = Field(1e-6, ge=0)
+    warmup_frac: float = Field(0.1, ge=0, lt=1)
+    weight_decay: float = Field(0.03, ge=0)
+    betas: tuple[float, float] = (0.9, 0.999)
+    grad_clip: float | None = Field(1.0, gt=0)
+    max_steps: int | None = Field(None, ge=1)
+    stop_at: int | None = Field(None, ge=1)
+    seed: int = 0
+    precision: Literal["auto", "fp32", "bf16", "fp16"] = "auto"
+    device: Literal["auto", "cpu", "cuda"] = "auto"
+    sync_bn: bool = True
+    momentum_start: float = Field(1.0, gt=0, le=1)
+    momentum_end: float = Field(0.001, gt=0, le=1)
+    checkpoint_every: int = Field(1000, ge=1)
+    keep_checkpoints: int = Field(3, ge=1)
+    log_every: int = Field(10, ge=1)
+    progress: bool = True
+    threads: int | None = Field(None, ge=1)
+
+    # -- derived --------------------------------------------------------------------------------
+    def tolid_config(self) -> TolidConfig:
+        """The model configuration (preset + overrides), validated; its init seed defaults to ``seed``."""
+        return model_config_from_dict({"seed": self.seed, **self.model})
+
+    def corpus_specs(self) -> list[CorpusSpec]:
+        return [CorpusSpec.from_dict(c, f"data.corpora[{i}]") for i, c in enumerate(self.data.corpora)]
+
+    def pipeline(self, training: bool = True) -> PipelineConfig:
+        m = self.tolid_config()
+        a = self.augment
+        aug = AugmentParams(a.rotate_z, a.flip_xy, a.scale) if (a.enabled and training) else None
+        d = self.data
+        return PipelineConfig(
+            voxel_size=d.voxel_size, max_points=d.max_points, knn_k=m.knn_k, img_size=m.img_size,
+            patch_size=VIT_CONFIGS[m.student].patch_size, min_depth=d.min_depth, crop=d.crop,
+            min_crop=d.min_crop, min_visible=d.min_visible, views="one", load_images=True, augment=aug,
+            random_voxel=training, min_points=d.min_points, max_retries=d.max_retries,
+        )  # fmt: skip
+
+    def resolved(self) -> dict[str, Any]:
+        """The whole configuration as plain data, the model section fully expanded."""
+        out = self.model_dump(mode="json")
+        m = dataclasses.asdict(self.tolid_config())
+        out["model"] = {MODEL_PRESET_KEY: self.model.get(MODEL_PRESET_KEY, "paper"), **_plain(m)}
+        return out
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_plain(v) for v in value]
+    return value
+
+
+_MODEL_FIELDS = {f.name: f for f in dataclasses.fields(TolidConfig)}
+
+
+def model_config_from_dict(data: dict[str, Any]) -> TolidConfig:
+    """``{preset, **TolidConfig fields}`` -> a validated :class:`TolidConfig` (UserError on problems)."""
+    data = dict(data)
+    preset = data.pop(MODEL_PRESET_KEY, "paper")
+    if preset not in PRESETS:
+        raise UserError(f"model.preset {preset!r} is not one of {', '.join(PRESETS)}")
+    unknown = sorted(set(data) - set(_MODEL_FIELDS))
+    if unknown:
+        raise UserError(
+            f"unknown model key(s) {', '.join(unknown)}; "
+            f"valid: {', '.join(['preset', *sorted(_MODEL_FIELDS)])}"
+        )
+    if "grids" in data and not isinstance(data["grids"], WaffleIronGrids):
+        g = data["grids"]
+        if not isinstance(g, dict) or set(g) - {"fov_min", "fov_max", "grid"}:
+            raise UserError(f"model.grids must be a mapping of fov_min, fov_max, grid; got {g!r}")
+        try:
+            base = WaffleIronGrids()
+            data["grids"] = WaffleIronGrids(
+                tuple(float(v) for v in g.get("fov_min", base.fov_min)),
+                tuple(float(v) for v in g.get("fov_max", base.fov_max)),
+                tuple(int(v) for v in g.get("grid", base.grid)),
+            )
+        except (TypeError, ValueError) as err:
+            raise UserError(f"model.grids: {err}") from None
+    for key, value in data.items():
+        if key == "grids":
+            continue
+        default = getattr(TolidConfig, key, None) if hasattr(TolidConfig, key) else None
+        expected = type(default) if default is not None else None
+        if expected in (int, float, str, bool) and value is not None and not _type_ok(value, expected):
+            raise UserError(f"model.{key}: expected {expected.__name__}, got {value!r}")
+    try:
+        cfg = TolidConfig.tiny(**data) if preset == "tiny" else TolidConfig.paper(**data)
+        cfg.validate()
+    except (TypeError, ValueError) as err:
+        raise UserError(f"model: {err}") from None
+    patch = VIT_CONFIGS[cfg.student].patch_size
+    if cfg.img_size % patch:
+        raise UserError(f"model.img_size {cfg.img_size} is not a multiple of the patch size {patch}")
+    if VIT_CONFIGS[cfg.teacher].patch_size != patch:
+        raise UserError(f"teacher {cfg.teacher} and student {cfg.student} have different patch sizes")
+    return cfg
+
+
+def _type_ok(value: Any, expected: type) -> bool:
+    if expected is float:
+        return isinstance(value, int | float) and not isinstance(value, bool)
+    if expected is int:
+        return isinstance(value, int) and not isinstance(value, bool)
+    return isinstance(value, expected)
+
+
+def preset_path(name: str) -> Path:
+    """``tolid/configs/<name>.yaml`` (from a checkout or an installed wheel)."""
+    return Path(str(resources.files("tolid") / "configs" / f"{name}.yaml"))
+
+
+def _valid_keys() -> list[str]:
+    keys = [k for k in PretrainConfig.model_fields if k not in ("data", "augment", "model")]
+    keys += [f"data.{k}" for k in DataSection.model_fields]
+    keys += [f"augment.{k}" for k in AugmentSection.model_fields]
+    keys += ["model.preset", *[f"model.{k}" for k in _MODEL_FIELDS]]
+    return keys
+
+
+def apply_overrides(raw: dict[str, Any], overrides: list[str]) -> dict[str, Any]:
+    """Apply ``key=value`` overrides (values parsed as YAML) to a raw config mapping."""
+    raw = {k: (dict(v) if isinstance(v, dict) else v) for k, v in raw.items()}
+    valid = set(_valid_keys())
+    for text in overrides:
+        key, eq, value_text = text.partition("=")
+        key = key.strip()
+        if not eq or not key:
+            raise UserError(f"override {text!r}: expected key=value (e.g. max_steps=100)")
+        if key not in valid and not key.startswith("model.grids."):
+            close = [k for k in sorted(valid) if k.split(".")[-1] == key.split(".")[-1]]
+            hint = f" (did you mean {', '.join(close)}?)" if close else ""
+            raise UserError(
+                f"unknown config key {key!r} in override {text!r}{hint}; "
+                f"valid keys: {', '.join(sorted(valid))}"
+            )
+        try:
+            value = yaml.safe_load(value_text) if value_text.strip() else None
+        except yaml.YAMLError:
+            value = value_text
+        parts = key.split(".")
+        node = raw
+        for p in parts[:-1]:
+            child = node.get(p)
+            child = dict(child) if isinstance(child, dict) else {}
+            node[p] = child
+            node = child
+        node[parts[-1]] = value
+    return raw
+
+
+def load_config(
+    name_or_path: str | Path = "tiny", overrides: list[str] | None = None, reset_stop: bool = False
+) -> PretrainConfig:
+    """A preset name (``tiny``, ``paper``) or a YAML path, with overrides applied, validated.
+
+    ``reset_stop`` drops a saved ``stop_at`` (a run's own config when resuming: stopping early applies to
+    one invocation only)."""
+    text = str(name_or_path)
+    path = preset_path(text) if text in PRESETS else Path(text)
+    if text not in PRESETS and not path.is_file():
+        raise UserError(
+            f"--config {text!r}: neither a preset ({', '.join(PRESETS)}) nor an existing YAML file"
+        )
+    raw = load_yaml_file(path)
+    if not isinstance(raw, dict):
+        raise UserError(f"{path}: expected a mapping of config keys, got {type(raw).__name__}")
+    if reset_stop:
+        raw.pop("stop_at", None)
+    raw = apply_overrides(raw, overrides or [])
+    return validate_config(raw, f"{path} with overrides" if overrides else str(path))
+
+
+def validate_config(raw: dict[str, Any], source: str = "<config>") -> PretrainConfig:
+    """Validate a raw mapping (UserError with one line on problems; the model section is checked too)."""
+    try:
+        cfg = PretrainConfig.model_validate(raw)
+    except ValidationError as err:
+        raise UserError(format_validation_error(err, source)) from None
+    cfg.tolid_config()
+    cfg.corpus_specs()
+    if cfg.min_lr > cfg.lr:
+        raise UserError(f"{source}: min_lr ({cfg.min_lr}) exceeds lr ({cfg.lr})")
+    return cfg
+
+
+def config_diff(a: dict[str, Any], b: dict[str, Any], prefix: str = "") -> list[str]:
+    """Dotted keys whose values differ between two resolved configurations."""
+    out = []
+    for key in sorted(set(a) | set(b)):
+        name = f"{prefix}{key}"
+        va, vb = a.get(key), b.get(key)
+        if isinstance(va, dict) and isinstance(vb, dict) and key != "corpora":
+            out += config_diff(va, vb, f"{name}.")
+        elif va != vb:
+            out.append(name)
+    return out

@@ -1,0 +1,453 @@
+"""TOLiD pretraining: distil the frozen teacher ``T`` into the coupled ``L_theta`` + ``G_phi`` model.
+
+Per step: one camera view per sample (cropped to the points' support, resized to ``S x S``), the teacher's
+CLS and patch tokens on the image, standardised (:class:`~tolid.losses.TeacherStandardizer`, statistics
+all-reduced over the processes), the student's ``psi``-projected tokens from the LiDAR-only input, and the
+visibility-masked distillation loss (Eq. 10). AdamW (no weight decay on biases, norms, tokens and
+LayerScale), warmup + cosine learning rate, gradient clipping, bf16/fp16 autocast on GPUs, DDP under
+``torchrun`` (NCCL on GPUs, gloo on CPU).
+
+Determinism: the data order and every augmentation are functions of ``(seed, epoch, slot)``
+(:class:`~tolid.data.MixedBatchSampler`), and the torch RNG is reseeded from ``(seed, rank, step)`` before
+every step, so a run resumed from a checkpoint (model, optimiser, scheduler, standardiser, scaler, step)
+continues exactly as the uninterrupted run would have.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import sys
+import time
+import warnings
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import Tensor, nn
+from torch.nn.parallel import DistributedDataParallel
+from torch.utils.data import DataLoader
+
+from tolid.data import Batch, Collator, MixedBatchSampler, MixedDataset, open_datasets
+from tolid.losses import TeacherStandardizer, distillation_loss
+from tolid.models import Teacher, TolidConfig, TolidModel, build_teacher, count_parameters
+from tolid_sim.errors import UserError
+
+from . import checkpoint as ckpt
+from .config import RESUME_MUTABLE, PretrainConfig, config_diff, validate_config
+from .ddp import DistEnv, all_reduce_mean, init_distributed, shutdown_distributed
+from .runlog import JsonlLog, attach_file_log, plot_loss_curve, read_jsonl, write_config, write_run_record
+from .schedule import make_scheduler
+
+__all__ = [
+    "Pretrainer",
+    "PretrainResult",
+    "build_data",
+    "build_loader",
+    "build_models",
+    "param_groups",
+    "pretrain",
+    "run_pretrain",
+    "resolve_precision",
+    "step_seed",
+]
+
+log = logging.getLogger("tolid.train.pretrain")
+
+FROZEN_IN_PRETRAINING = ("student.mask_token", "student.patch_embed.")
+"""Student parameters the LiDAR-conditioned student never uses (its patch embedding is replaced by Frustum
+Pooling, masking is not used): frozen, so they keep their DINOv2 values and DDP sees no unused gradient."""
+
+
+def step_seed(seed: int, rank: int, step: int) -> int:
+    """Torch seed of optimiser step ``step`` on ``rank``."""
+    return int(np.random.SeedSequence([seed, rank, step]).generate_state(1, np.uint64)[0] % (2**63))
+
+
+def resolve_precision(name: str, device: torch.device) -> torch.dtype | None:
+    """Autocast dtype (None: fp32). ``auto``: bf16 on a GPU that supports it, else fp16; fp32 on CPU."""
+    if name == "fp32":
+        return None
+    if name == "bf16":
+        return torch.bfloat16
+    if name == "fp16":
+        return torch.float16
+    if device.type == "cuda":
+        return torch.bfloat16 if torch.cuda.is_bf16_supported() else torch.float16
+    return None
+
+
+def param_groups(model: nn.Module, weight_decay: float) -> list[dict[str, Any]]:
+    """Trainable parameters in two AdamW groups: matrices and convolution kernels with ``weight_decay``;
+    biases, norms, LayerScale, CLS/positional/empty/register tokens without."""
+    decay, no_decay = [], []
+    for name, p in model.named_parameters():
+        if not p.requires_grad:
+            continue
+        tokenish = any(t in name for t in ("cls_token", "pos_embed", "register_tokens", "empty_token"))
+        (no_decay if p.ndim < 2 or tokenish else decay).append(p)
+    return [{"params": decay, "weight_decay": weight_decay}, {"params": no_decay, "weight_decay": 0.0}]
+
+
+def build_models(mcfg: TolidConfig) -> tuple[TolidModel, Teacher, list[str]]:
+    """The student-side model and the frozen teacher; checkpoint problems become UserErrors. Returns the
+    warnings to record (random initialisations)."""
+    notes = []
+    for role, name, path in (("student", mcfg.student, mcfg.student_checkpoint),
+                             ("teacher", mcfg.teacher, mcfg.teacher_checkpoint)):  # fmt: skip
+        if path is None:
+            notes.append(
+                f"{role} {name}: no DINOv2 checkpoint given (--{role} PATH.pth); using a seeded random "
+                f"initialisation of the same architecture"
+            )
+        elif not Path(path).is_file():
+            raise UserError(f"--{role} {path}: checkpoint file not found")
+    try:
+        model = TolidModel(mcfg)
+    except (ValueError, FileNotFoundError) as err:
+        raise UserError(f"student checkpoint: {err}") from None
+    try:
+        teacher = build_teacher(mcfg)
+    except (ValueError, FileNotFoundError) as err:
+        raise UserError(f"teacher checkpoint: {err}") from None
+    for name, p in model.named_parameters():
+        if name.startswith(FROZEN_IN_PRETRAINING):
+            p.requires_grad_(False)
+    return model, teacher, notes
+
+
+def build_data(
+    cfg: PretrainConfig, env: DistEnv, intensity: list[tuple[float, float]] | None = None
+) -> tuple[MixedDataset, MixedBatchSampler]:
+    """Open the corpora (checked) and the rank's batch sampler."""
+    specs = cfg.corpus_specs()
+    dataset = open_datasets(specs, cfg.pipeline(training=True), intensity, cfg.data.intensity_stat_samples)
+    if cfg.batch_size % env.world_size:
+        raise UserError(f"batch_size {cfg.batch_size} is not divisible by the {env.world_size} processes")
+    sampler = MixedBatchSampler(
+        dataset.sizes, dataset.weights, cfg.batch_size, cfg.seed, cfg.data.samples_per_epoch,
+        env.rank, env.world_size,
+    )  # fmt: skip
+    if sampler.steps_per_epoch < 1:
+        raise UserError(
+            f"an epoch has {sampler.samples_per_epoch} samples, fewer than batch_size {cfg.batch_size}; "
+            "add data, lower batch_size or set data.samples_per_epoch"
+        )
+    return dataset, sampler
+
+
+def build_loader(
+    cfg: PretrainConfig, dataset: MixedDataset, sampler: MixedBatchSampler, env: DistEnv
+) -> DataLoader:
+    """The ``DataLoader`` over ``sampler``'s batches (workers build the items; batches are pinned on GPUs)."""
+    grid = cfg.tolid_config().grid_hw
+    workers = cfg.data.num_workers
+    return DataLoader(
+        dataset, batch_sampler=sampler, collate_fn=Collator(grid), num_workers=workers,
+        pin_memory=env.device.type == "cuda", persistent_workers=workers > 0,
+        prefetch_factor=4 if workers > 0 else None,
+    )  # fmt: skip
+
+
+class Pretrainer:
+    """Model, teacher, optimiser, schedules and one training step.
+
+    Args:
+        cfg: the run configuration.
+        model: the :class:`TolidModel` (moved to ``env.device``, wrapped in DDP when distributed).
+        teacher: the frozen teacher.
+        env: the process' distributed environment.
+        total_steps: optimiser steps of the whole run (the schedules span it).
+    """
+
+    def __init__(
+        self, cfg: PretrainConfig, model: TolidModel, teacher: Teacher, env: DistEnv, total_steps: int
+    ):
+        dev = env.device
+        self.cfg, self.env, self.total_steps = cfg, env, int(total_steps)
+        if env.distributed and dev.type == "cuda" and cfg.sync_bn:
+            model = nn.SyncBatchNorm.convert_sync_batchnorm(model)
+        self.model = model.to(dev)
+        self.teacher = teacher.to(dev)
+        # depthwise-conv weight gradients come back with other strides than DDP's buckets: harmless
+        warnings.filterwarnings("ignore", message="Grad strides do not match bucket view strides")
+        self.net: nn.Module = (
+            DistributedDataParallel(self.model, device_ids=[dev.index] if dev.type == "cuda" else None)
+            if env.distributed
+            else self.model
+        )
+        self.trainable = [p for p in self.model.parameters() if p.requires_grad]
+        self.optimizer = torch.optim.AdamW(
+            param_groups(self.model, cfg.weight_decay), lr=cfg.lr, betas=cfg.betas,
+            fused=dev.type == "cuda" or None,
+        )  # fmt: skip
+        self.scheduler = make_scheduler(self.optimizer, self.total_steps, cfg.lr, cfg.min_lr, cfg.warmup_frac)
+        mcfg = self.model.cfg
+        self.standardizer = TeacherStandardizer(
+            mcfg.teacher_dim, self.total_steps, cfg.momentum_start, cfg.momentum_end
+        ).to(dev)
+        self.amp_dtype = resolve_precision(cfg.precision, dev)
+        self.scaler = torch.amp.GradScaler(dev.type, enabled=self.amp_dtype == torch.float16)
+        self.step = 0
+
+    def train_step(self, batch: Batch) -> dict[str, Tensor | float]:
+        """One optimiser step on this rank's batch; returns detached losses, gradient norm, lr, momentum."""
+        dev = self.env.device
+        torch.manual_seed(step_seed(self.cfg.seed, self.env.rank, self.step))
+        batch = batch.to(dev, non_blocking=True)
+        index = batch.frustum_index()
+        images = batch.images_float()
+        self.net.train()
+        self.standardizer.train()
+        amp = self.amp_dtype is not None
+        with torch.autocast(dev.type, dtype=self.amp_dtype or torch.float32, enabled=amp):
+            with torch.no_grad():
+                t_cls, t_patches = self.teacher(images)
+            out = self.net(batch.feats, batch.coords, batch.knn, index, sample_idx=batch.sample_idx)
+        momentum = self.standardizer.momentum()
+        t_cls, t_patches = self.standardizer(t_cls.float(), t_patches.float())
+        loss = distillation_loss(out.cls_proj.float(), out.patch_proj.float(), t_cls, t_patches, out.mask)
+        self.optimizer.zero_grad(set_to_none=True)
+        self.scaler.scale(loss.total).backward()
+        self.scaler.unscale_(self.optimizer)
+        clip = self.cfg.grad_clip if self.cfg.grad_clip is not None else math.inf
+        grad_norm = torch.nn.utils.clip_grad_norm_(self.trainable, clip)
+        lr = float(self.optimizer.param_groups[0]["lr"])
+        self.scaler.step(self.optimizer)
+        self.scaler.update()
+        self.scheduler.step()
+        self.step += 1
+        return {
+            "loss": loss.total.detach(), "loss_cls": loss.cls.detach(), "loss_patch": loss.patch.detach(),
+            "grad_norm": grad_norm.detach(), "lr": lr, "momentum": momentum,
+        }  # fmt: skip
+
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "model": self.model.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+            "scheduler": self.scheduler.state_dict(),
+            "standardizer": self.standardizer.state_dict(),
+            "scaler": self.scaler.state_dict(),
+            "trainer_step": self.step,
+        }
+
+    def load_state_dict(self, state: dict[str, Any], source: str = "checkpoint") -> None:
+        ckpt.check_state_dict(self.model, state["model"], source)
+        self.model.load_state_dict(state["model"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.scheduler.load_state_dict(state["scheduler"])
+        self.standardizer.load_state_dict(state["standardizer"])
+        if state.get("scaler"):
+            self.scaler.load_state_dict(state["scaler"])
+        self.step = int(state["trainer_step"])
+
+
+@dataclass
+class PretrainResult:
+    """What :func:`pretrain` returns: the run folder, the steps done, the last logged loss, the last
+    checkpoint and every logged record of this invocation."""
+
+    run_dir: Path
+    step: int
+    total_steps: int
+    loss: float | None
+    checkpoint: Path | None
+    records: list[dict[str, Any]] = field(default_factory=list)
+
+
+def _with_checkpoints(cfg: PretrainConfig, teacher: str | None, student: str | None) -> PretrainConfig:
+    model = dict(cfg.model)
+    if teacher is not None:
+        model["teacher_checkpoint"] = str(teacher)
+    if student is not None:
+        model["student_checkpoint"] = str(student)
+    return validate_config({**cfg.model_dump(mode="json"), "model": model})
+
+
+def pretrain(
+    cfg: PretrainConfig,
+    out: str | Path,
+    *,
+    resume: bool = False,
+    teacher: str | None = None,
+    student: str | None = None,
+    env: DistEnv | None = None,
+) -> PretrainResult:
+    """Run (or resume) a pretraining run into the folder ``out``.
+
+    Every input problem is a :class:`UserError` raised before the first step: the configuration, the
+    corpora (missing, unreadable, empty, without cameras), the DINOv2 checkpoints (missing, wrong
+    architecture: the differing keys are named), the run folder (already holding checkpoints without
+    ``resume``, or nothing to resume), a resumed configuration that differs from the saved one.
+    """
+    env = env or init_distributed(cfg.device)
+    run_dir = Path(out)
+    cfg = _with_checkpoints(cfg, teacher, student)
+    if cfg.threads:
+        torch.set_num_threads(cfg.threads)
+    state = None
+    latest = ckpt.latest_checkpoint(run_dir)
+    if resume:
+        if latest is None:
+            raise UserError(f"--resume: {run_dir} holds no checkpoint to resume from")
+        state = ckpt.load_checkpoint(latest)
+        differ = [k for k in config_diff(state["config"], cfg.resolved()) if k not in RESUME_MUTABLE]
+        if differ:
+            raise UserError(
+                f"--resume: the configuration differs from the one saved in {latest.name} in "
+                f"{', '.join(differ)}; resume with the same settings "
+                f"(only {', '.join(sorted(RESUME_MUTABLE))} may change)"
+            )
+    elif latest is not None:
+        raise UserError(
+            f"{run_dir} already holds checkpoints ({latest.name}); pass --resume or choose another --out"
+        )
+    intensity = [tuple(x) for x in state["intensity"]] if state is not None else None
+    dataset, sampler = build_data(cfg, env, intensity)
+    spe = sampler.steps_per_epoch
+    total = cfg.max_steps or cfg.epochs * spe
+    stop = min(total, cfg.stop_at) if cfg.stop_at else total
+    mcfg = cfg.tolid_config()
+    model, teacher_model, notes = build_models(mcfg)
+    trainer = Pretrainer(cfg, model, teacher_model, env, total)
+    if state is not None:
+        trainer.load_state_dict(state, f"checkpoint {latest}")
+    # -- inputs are valid: set up the run folder ---------------------------------------------------
+    handler = None
+    jsonl = JsonlLog(run_dir / "log.jsonl")
+    if env.is_main:
+        run_dir.mkdir(parents=True, exist_ok=True)
+        handler = attach_file_log(run_dir)
+        write_config(run_dir, cfg.resolved())
+        for w in notes:
+            log.warning(w)
+        record = {
+            "command": sys.argv, "started": datetime.now(UTC).isoformat(timespec="seconds"),
+            "resumed_from_step": trainer.step if state is not None else None,
+            "world_size": env.world_size, "device": str(env.device), "backend": env.backend,
+            "precision": str(trainer.amp_dtype or "fp32").replace("torch.", ""), "torch": torch.__version__,
+            "samples_per_epoch": sampler.samples_per_epoch, "steps_per_epoch": spe, "total_steps": total,
+            "parameters": {"trainable": count_parameters(trainer.model, True),
+                           "model": count_parameters(trainer.model),
+                           "teacher": count_parameters(trainer.teacher)},
+            "frozen": [n for n, p in trainer.model.named_parameters() if not p.requires_grad],
+            "corpora": dataset.describe(), "warnings": notes,
+        }  # fmt: skip
+        write_run_record(run_dir, record)
+        if state is not None:
+            jsonl.truncate_after(trainer.step)
+        elif jsonl.path.exists():
+            jsonl.path.unlink()
+        log.info("pretraining %s: %d steps (%d per epoch), world size %d, %s", cfg.name, total, spe,
+                 env.world_size, env.device)  # fmt: skip
+    try:
+        return _loop(cfg, trainer, dataset, sampler, env, run_dir, jsonl, stop, dataset_intensity(dataset))
+    finally:
+        if handler is not None:
+            logging.getLogger("tolid").removeHandler(handler)
+            handler.close()
+
+
+def dataset_intensity(dataset: MixedDataset) -> list[list[float]]:
+    return [list(c.intensity) for c in dataset.corpora]
+
+
+def _loop(
+    cfg: PretrainConfig,
+    trainer: Pretrainer,
+    dataset: MixedDataset,
+    sampler: MixedBatchSampler,
+    env: DistEnv,
+    run_dir: Path,
+    jsonl: JsonlLog,
+    stop: int,
+    intensity: list[list[float]],
+) -> PretrainResult:
+    from tqdm import tqdm
+
+    loader = build_loader(cfg, dataset, sampler, env)
+    spe, total = sampler.steps_per_epoch, trainer.total_steps
+    bar = tqdm(
+        total=total, initial=trainer.step, desc=f"pretrain {cfg.name}", unit="step", dynamic_ncols=True,
+        disable=not (env.is_main and cfg.progress), file=sys.stderr,
+    )  # fmt: skip
+    records: list[dict[str, Any]] = []
+    last_ckpt: Path | None = None
+    window_start, window_steps, data_time, step_time = time.perf_counter(), 0, 0.0, 0.0
+
+    def save() -> Path | None:
+        if not env.is_main:
+            return None
+        extra = {"config": cfg.resolved(), "intensity": intensity, "world_size": env.world_size}
+        path = ckpt.save_checkpoint(
+            run_dir, trainer.step, {**trainer.state_dict(), **extra}, cfg.keep_checkpoints
+        )
+        plot_loss_curve(read_jsonl(jsonl.path), run_dir / "loss_curve.png", f"TOLiD pretraining ({cfg.name})")
+        return path
+
+    while trainer.step < stop:
+        epoch, start = divmod(trainer.step, spe)
+        sampler.set_epoch(epoch, start)
+        t_fetch = time.perf_counter()
+        for batch in loader:
+            t0 = time.perf_counter()
+            data_time += t0 - t_fetch
+            stats = trainer.train_step(batch)
+            step = trainer.step
+            window_steps += 1
+            if step % cfg.log_every == 0 or step == stop:
+                values = torch.stack(
+                    [stats[k].float() for k in ("loss", "loss_cls", "loss_patch", "grad_norm")]
+                )
+                values = all_reduce_mean(values).tolist()
+                now = time.perf_counter()
+                step_time += now - t0
+                rec = {
+                    "step": step, "epoch": epoch, "loss": values[0], "loss_cls": values[1],
+                    "loss_patch": values[2], "grad_norm": values[3], "lr": stats["lr"],
+                    "momentum": stats["momentum"],
+                    "samples_per_s": window_steps * cfg.batch_size / max(now - window_start, 1e-9),
+                    "data_s": data_time / window_steps, "step_s": step_time / window_steps,
+                    "points": batch.num_points, "views": batch.num_views,
+                }  # fmt: skip
+                records.append(rec)
+                if env.is_main:
+                    jsonl.write(rec)
+                bar.set_postfix(loss=f"{values[0]:.4f}", lr=f"{stats['lr']:.2e}")
+                window_start, window_steps, data_time, step_time = time.perf_counter(), 0, 0.0, 0.0
+            else:
+                step_time += time.perf_counter() - t0
+            bar.update(1)
+            if step % cfg.checkpoint_every == 0 or step == stop:
+                last_ckpt = save() or last_ckpt
+            if step >= stop:
+                break
+            t_fetch = time.perf_counter()
+    bar.close()
+    if env.is_main and last_ckpt is None:
+        last_ckpt = ckpt.latest_checkpoint(run_dir)
+    loss = records[-1]["loss"] if records else None
+    if env.is_main:
+        log.info("stopped at step %d of %d; loss %s; checkpoint %s", trainer.step, total, loss, last_ckpt)
+    return PretrainResult(run_dir, trainer.step, total, loss, last_ckpt, records)
+
+
+def run_pretrain(
+    cfg: PretrainConfig,
+    out: str | Path,
+    *,
+    resume: bool = False,
+    teacher: str | None = None,
+    student: str | None = None,
+) -> PretrainResult:
+    """:func:`pretrain` in its own process group (initialised from the ``torchrun`` environment and
+    destroyed at the end)."""  # fmt: skip
+    env = init_distributed(cfg.device)
+    try:
+        return pretrain(cfg, out, resume=resume, teacher=teacher, student=student, env=env)
+    finally:
+        shutdown_distributed()

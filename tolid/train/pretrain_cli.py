@@ -1,0 +1,74 @@
+"""``tolid pretrain``: TOLiD pretraining on sim and real corpora (one process, or many under torchrun).
+
+tolid pretrain --config tiny|paper|PATH --data nuscenes:DIR --data semantickitti:DIR ... --out RUN
+               [--teacher PATH.pth] [--student PATH.pth] [--resume] [key=value overrides]
+torchrun --nproc-per-node G -m tolid pretrain ...
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from tolid.data.corpus import CorpusSpec
+from tolid_sim.errors import UserError
+
+from .config import PRESETS, load_config, validate_config
+from .ddp import env_rank
+
+__all__ = ["add_arguments", "run", "config_from_args"]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--config", default=None, metavar="tiny|paper|PATH",
+        help=f"run configuration: a preset ({', '.join(PRESETS)}) or a YAML file "
+        "(default: tiny; with --resume the run's saved config)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--data", action="append", default=[], metavar="KIND:DIR[,weight=W][,rig=R][,class_set=S]",
+        help="a corpus (kind nuscenes or semantickitti); repeat to mix corpora; rig = a rig preset/YAML or "
+        "'dominant' for a fixed dataset-level camera rig",
+    )  # fmt: skip
+    parser.add_argument("--out", required=True, metavar="RUN", help="run folder (checkpoints, logs, curves)")
+    parser.add_argument("--teacher", metavar="PATH.pth", help="DINOv2 checkpoint of the teacher")
+    parser.add_argument("--student", metavar="PATH.pth", help="DINOv2 checkpoint to initialise the student")
+    parser.add_argument(
+        "--resume", action="store_true", help="continue the run in --out from its last checkpoint"
+    )
+    parser.add_argument(
+        "overrides",
+        nargs="*",
+        metavar="KEY=VALUE",
+        help="config overrides, e.g. max_steps=100 batch_size=8 lr=1e-3 data.max_points=4000",
+    )
+
+
+def config_from_args(args: argparse.Namespace):
+    """The run configuration of the command line (preset/file, the saved one on resume, --data, overrides)."""
+    saved = Path(args.out) / "config.yaml"
+    source = args.config
+    from_saved = source is None and args.resume and saved.is_file()
+    if source is None:
+        source = str(saved) if from_saved else "tiny"
+    cfg = load_config(source, args.overrides, reset_stop=from_saved)
+    if args.data:
+        corpora = [CorpusSpec.parse(text).to_dict() for text in args.data]
+        raw = cfg.model_dump(mode="json")
+        raw["data"]["corpora"] = corpora
+        cfg = validate_config(raw, source)
+    if not cfg.data.corpora:
+        raise UserError("no training data: pass --data KIND:DIR (e.g. --data nuscenes:/data/nuscenes)")
+    return cfg
+
+
+def run(args: argparse.Namespace) -> int:
+    from .pretrain import run_pretrain
+
+    cfg = config_from_args(args)
+    result = run_pretrain(cfg, args.out, resume=args.resume, teacher=args.teacher, student=args.student)
+    if env_rank() == 0:
+        loss = "n/a" if result.loss is None else f"{result.loss:.4f}"
+        print(f"pretrain: step {result.step}/{result.total_steps}, loss {loss}, run {result.run_dir}, "
+              f"checkpoint {result.checkpoint}")  # fmt: skip
+    return 0
