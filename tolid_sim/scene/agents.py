@@ -153,6 +153,13 @@ class Population:
         for cls, shape, x, y, z, yaw in self.dressing.things:
             self._accept(Draft(cls, shape, _static(x, y, z, yaw), True), (0.0, 0.0), check=False)
 
+    def median_barriers(self) -> None:
+        """Concrete barrier pieces along the median (each one instance)."""
+        for x, y, yaw, length in self.net.barrier_segments():
+            self._accept(
+                Draft("barrier", shapes.barrier(self.rng, length), _static(x, y, 0.0, yaw), True), (0.0, 0.0)
+            )
+
     def construction_zones(self) -> None:
         """Cones along the lane edge, barriers across the ends, a construction vehicle inside."""
         n = self.recipe.structures.construction_zones

@@ -209,10 +209,13 @@ def _spot(
         band = recipe.furniture_band()
         p = curb.point(u, CURB_WIDTH + (band - CURB_WIDTH) / 2 if r < band else band + r * 0.5)
         return float(p[0]), float(p[1]), curb.height, curb.heading
-    kinds = ("park",) if asset.place == "park" else ("yard", "plaza", "wild")
+    if asset.place in ("sidewalk", "roadside") and net.parking:  # ring layouts: beyond the shoulders
+        strip = net.parking[int(rng.integers(len(net.parking)))]
+        u = float(rng.uniform(0.0, strip.length))
+        p = strip.point(u, -(strip.half_width + 1.5 + r))
+        return float(p[0]), float(p[1]), None, strip.heading
+    kinds = ("park",) if asset.place == "park" else ("yard", "plaza")
     areas = [a for a in net.open_areas() if a[4] in kinds]
-    if asset.place in ("sidewalk", "roadside"):  # ring layouts: the roadside beyond the shoulder
-        areas = [a for a in net.open_areas() if a[4] == "roadside"] or areas
     if not areas:
         return None
     x0, x1, y0, y1, kind = areas[int(rng.integers(len(areas)))]

@@ -120,11 +120,13 @@ def build_scene(recipe: str | Path | Recipe, seed: int, duration: float | None =
     dress.build_lots(rec, net, _rng(seed, "lots"), dressing)
     dress.street_furniture(rec, net, _rng(seed, "furniture"), dressing, None)
     hf = net.height_field(_rng(seed, "terrain"), dressing)
+    for name, (verts, faces) in net.meshes.items():
+        emit.add_mesh(spec, name, verts, faces)
     emit.add_static(spec, net.parts)
     if hf is not None:
         emit.add_static(spec, [terrain.add_hfield(spec, hf)])
     dress.open_ground_vegetation(
-        rec, _rng(seed, "vegetation"), dressing, net.open_areas(), hf, rec.roads.curb_height
+        rec, _rng(seed, "vegetation"), dressing, net.open_areas(), hf, dress.lot_z(rec), net.clearance
     )
 
     from . import assets as assets_mod
@@ -149,6 +151,7 @@ def build_scene(recipe: str | Path | Recipe, seed: int, duration: float | None =
     pop = agents_mod.Population(rec, net, dressing, _rng(seed, "agents"), duration)
     pop.ego(ego_traj, ego.length, ego.width, ego.rear_overhang)
     pop.static_things()
+    pop.median_barriers()
     pop.construction_zones()
     pop.parked_vehicles()
     pop.loose_things()

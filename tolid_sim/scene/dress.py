@@ -10,6 +10,7 @@ footprints so objects do not overlap.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -140,8 +141,8 @@ def _buildings(recipe: Recipe, lot: Lot, rng: np.random.Generator, out: Dressing
 
 
 def lot_z(recipe: Recipe) -> float:
-    """Ground height of the lots (the curb height)."""
-    return recipe.roads.curb_height
+    """Ground height of the lots: the curb height in a grid, the terrain's flat level (0) elsewhere."""
+    return recipe.roads.curb_height if recipe.roads.layout == "grid" else 0.0
 
 
 def _inside(lot: Lot, c: np.ndarray, along: np.ndarray, inward: np.ndarray, hu: float, hv: float) -> bool:
@@ -320,10 +321,12 @@ def open_ground_vegetation(
     areas: list[tuple[float, float, float, float, str]],
     terrain: HeightField | None,
     base_z: float,
+    clearance: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> None:
     """Trees and bushes on open ground: ``areas`` (x0, x1, y0, y1, kind) with kind 'park', 'yard', 'wild'.
 
-    Heights come from the terrain where it carries relief ('park', 'wild'), else ``base_z``.
+    Heights come from the terrain where it carries relief ('park', 'wild'), else ``base_z``. In 'wild'
+    areas a spot must lie at least 4 m from any road edge (``clearance(xy)`` in metres).
     """
     veg = recipe.vegetation
     for x0, x1, y0, y1, kind in areas:
@@ -339,6 +342,8 @@ def open_ground_vegetation(
                 if x1 - x0 < 2 * r or y1 - y0 < 2 * r:
                     break
                 foot = 0.6 if is_tree else r
+                if kind == "wild" and clearance is not None and float(clearance(np.array([x, y]))) < 4.0 + r:
+                    continue
                 if not out.occupancy.free(x, y, foot, foot, 0.0, 0.5):
                     continue
                 out.occupancy.add(x, y, foot, foot)

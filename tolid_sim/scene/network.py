@@ -114,6 +114,11 @@ class Network:
     road_length: float = 0.0  # m of road centre line
     sidewalk_length: float = 0.0  # m of walkable sidewalk line
     reserved: list[Rect] = field(default_factory=list)  # footprints kept free of static dressing
+    meshes: dict[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)  # name -> (verts, faces)
+
+    def barrier_segments(self) -> list[tuple[float, float, float, float]]:
+        """Barrier pieces (x, y, yaw, length) the layout asks for (a highway median), as things."""
+        return []
 
     def height_field(self, rng: np.random.Generator, dressing: Any) -> HeightField | None:
         """The terrain (flattened under ``dressing.buildings``), or None."""
@@ -125,6 +130,10 @@ class Network:
 
     def structures(self, rng: np.random.Generator, dressing: Any) -> None:
         """Layout-specific walls, rails and noise walls added to ``dressing``."""
+
+    def clearance(self, xy: np.ndarray) -> np.ndarray:
+        """(...) distance (m) from points (..., 2) to the nearest road edge; negative on a road."""
+        raise NotImplementedError
 
     def ground_z(self, xy: np.ndarray) -> np.ndarray:
         """(...) ground height (m) at points (..., 2): 0 on roads, the curb height beside them."""
@@ -525,6 +534,9 @@ class GridNetwork(Network):
         dx = np.min(np.abs(x[..., None] - self.xs), axis=-1) - self.hw
         dy = np.min(np.abs(y[..., None] - self.ys), axis=-1) - self.hw
         return np.minimum(dx, dy)
+
+    def clearance(self, xy: np.ndarray) -> np.ndarray:
+        return self.road_edge_distance(np.asarray(xy, dtype=np.float64))
 
     def ground_z(self, xy: np.ndarray) -> np.ndarray:
         e = self.road_edge_distance(np.asarray(xy, dtype=np.float64))
