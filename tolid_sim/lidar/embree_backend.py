@@ -18,9 +18,10 @@ from concurrent.futures import ThreadPoolExecutor
 import mujoco
 import numpy as np
 
-from ..scene.core import CompiledScene
+from ..scene.core import EGO_BODY, CompiledScene, StaticTrajectory
 from .errors import BackendUnavailable
 from .meshes import SceneMeshes, TriMesh, triangulate
+from .poses import poser_of
 from .rays import RayHits, SweepHits, SweepRays
 
 try:
@@ -32,6 +33,9 @@ except ImportError:  # pragma: no cover - exercised only where embreex is missin
     HAVE_EMBREE = False
 
 _EGO_CACHE = 8
+BLOCK = 32
+"""Columns per culling block for moving bodies."""
+_TOL = 1e-6  # rad, slack of the angular culling tests
 _MIN_CHUNK = 4096  # rays per thread below which one thread traces alone
 _FAR = np.float32(1e30)
 
@@ -42,6 +46,7 @@ class EmbreeMesh:
     def __init__(self, mesh: TriMesh) -> None:
         self.mesh = mesh
         self.tri_geom = np.ascontiguousarray(mesh.tri_geom, dtype=np.int32)
+        self._geom_of_prim = np.append(self.tri_geom, np.int32(-1))  # primID -1 (miss) -> geom -1
         self.empty = mesh.n_triangles == 0
         if not self.empty:
             self.scene = _rtcs.EmbreeScene()
@@ -64,11 +69,12 @@ class EmbreeMesh:
         tfar: float | np.ndarray,
         pool: ThreadPoolExecutor | None = None,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(dist (n,) float64 with inf misses, geom (n,) int32, raw normal (n, 3) float32) of rays
-        ``org``/``dirs`` (n, 3) given in this mesh's frame, hits limited to ``tfar`` (scalar or (n,))."""
+        """(dist (n,) float32 with inf misses, geom (n,) int32 with -1 misses, normal (n, 3) float32 not
+        normalised and undefined on misses) of rays ``org``/``dirs`` (n, 3) given in this mesh's frame,
+        hits limited to ``tfar`` (scalar or (n,))."""
         n = org.shape[0]
         if self.empty or n == 0:
-            return np.full(n, np.inf), np.full(n, -1, np.int32), np.zeros((n, 3), np.float32)
+            return np.full(n, np.inf, np.float32), np.full(n, -1, np.int32), np.zeros((n, 3), np.float32)
         org = np.ascontiguousarray(org, dtype=np.float32)
         dirs = np.ascontiguousarray(dirs, dtype=np.float32)
         if np.ndim(tfar) == 0:
@@ -88,10 +94,8 @@ class EmbreeMesh:
         prim = np.concatenate([o["primID"] for o in outs]) if len(outs) > 1 else outs[0]["primID"]
         tf = np.concatenate([o["tfar"] for o in outs]) if len(outs) > 1 else outs[0]["tfar"]
         ng = np.concatenate([o["Ng"] for o in outs]) if len(outs) > 1 else outs[0]["Ng"]
-        hit = prim >= 0
-        geom = np.where(hit, self.tri_geom[np.maximum(prim, 0)], -1).astype(np.int32)
-        dist = np.where(hit, tf.astype(np.float64), np.inf)
-        return dist, geom, ng
+        tf[prim < 0] = np.inf
+        return tf, self._geom_of_prim[prim], ng
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -109,6 +113,95 @@ def _wrap(a: np.ndarray) -> np.ndarray:
     return (a + math.pi) % (2 * math.pi) - math.pi
 
 
+def _norm(v: np.ndarray) -> np.ndarray:
+    return np.sqrt(_dot(v, v))
+
+
+def _rotation_angle(Ra: np.ndarray, Rb: np.ndarray) -> np.ndarray:
+    """(...) angle (rad) of the rotation between (..., 3, 3) rotations ``Ra`` and ``Rb``."""
+    tr = np.einsum("...ij,...ij->...", Ra, Rb)
+    return np.arccos(np.clip((tr - 1.0) / 2.0, -1.0, 1.0))
+
+
+def _ragged_arange(start: np.ndarray, count: np.ndarray) -> np.ndarray:
+    """Concatenation of ``arange(start[i], start[i] + count[i])`` over i."""
+    total = int(count.sum())
+    if total == 0:
+        return np.zeros(0, dtype=np.int64)
+    offsets = np.cumsum(count) - count
+    return np.repeat(start - offsets, count) + np.arange(total)
+
+
+def _knots(rays: SweepRays):  # type: ignore[no-untyped-def]
+    """Where moving bodies are posed: returns (first, last) column of each culling block, the knot
+    indices (ka, kb) bounding each block, each column's block and interpolation weight w, and the knot
+    times. With few time slices (at most one per :data:`BLOCK` columns) blocks are the slices and the
+    knots their exact times (w = 0). Otherwise knots sit every BLOCK columns and a column's body pose is
+    the linear interpolation of the knot poses at its time: for a body at speed v turning on radius ρ the
+    position error is at most (v·Δt)²/(8ρ) with Δt ≤ BLOCK columns (0.006 mm at 15 m/s, ρ = 10 m,
+    Δt = 1.6 ms), rotations likewise ((ω·Δt)²/8)."""
+    C = rays.n_columns
+    S = rays.slice_time.shape[0]
+    cs = rays.column_slice
+    if S <= -(-C // BLOCK) + 1:
+        first = np.searchsorted(cs, np.arange(S))
+        last = np.append(first[1:], C) - 1
+        ka = kb = np.arange(S)
+        return first, last, ka, kb, cs, np.zeros(C), rays.slice_time
+    first = np.arange(0, C, BLOCK)
+    last = np.minimum(first + BLOCK, C) - 1
+    nb = first.shape[0]
+    t_col = rays.slice_time[cs]
+    knot_cols = np.append(first, C - 1)
+    times = t_col[knot_cols]
+    col_block = np.arange(C) // BLOCK
+    ta, tb = times[col_block], times[col_block + 1]
+    span = tb - ta
+    w = np.divide(t_col - ta, span, out=np.zeros(C), where=span > 0)
+    return first, last, np.arange(nb), np.arange(1, nb + 1), col_block, w, times
+
+
+def _cone_test(
+    p: np.ndarray,
+    radius: np.ndarray,
+    az_mid: np.ndarray | float,
+    az_half: np.ndarray | float,
+    turn: np.ndarray | float,
+    rays: SweepRays,
+    details: bool = False,
+):  # type: ignore[no-untyped-def]
+    """Whether a sphere (centre ``p (..., 3)`` in the sensor frame, ``radius (...)``) may meet rays of
+    azimuth ``az_mid ± az_half`` (plus the rays' offsets) and any of the rays' elevations, the sphere's
+    angular radius grown by ``turn`` (sensor rotation not accounted for). With ``details``, also
+    returns (elevation, azimuth, angular radius, azimuth half-width, inside) of each sphere."""
+    rng = _norm(p)
+    inside = rng <= radius
+    safe = np.maximum(rng, 1e-9)
+    beta = np.arcsin(np.clip(radius / safe, 0.0, 1.0)) + turn
+    elev = np.arcsin(np.clip(p[..., 2] / safe, -1.0, 1.0))
+    alpha = np.arctan2(p[..., 1], p[..., 0])
+    pole = np.abs(elev) + beta >= math.pi / 2 - 1e-9
+    half_w = np.where(
+        pole,
+        math.pi,
+        np.arcsin(np.clip(np.sin(np.minimum(beta, math.pi / 2)) / np.maximum(np.cos(elev), 1e-9), 0, 1)),
+    )
+    off, el = rays.ray_azimuth_offset, rays.ray_elevation
+    off_mid, off_half = 0.5 * (off.max() + off.min()), 0.5 * (off.max() - off.min())
+    d_az = _wrap(az_mid + off_mid - alpha)
+    cand = (rng - radius < rays.max_range) & (
+        inside
+        | (
+            (np.abs(d_az) <= half_w + az_half + off_half + _TOL)
+            & (el.max() >= elev - beta - _TOL)
+            & (el.min() <= elev + beta + _TOL)
+        )
+    )
+    if details:
+        return cand, (elev, alpha, beta, half_w, inside)
+    return cand
+
+
 class EmbreeBackend:
     """Embree ray caster over :func:`~tolid_sim.lidar.meshes.triangulate` of the scene."""
 
@@ -119,27 +212,54 @@ class EmbreeBackend:
             raise BackendUnavailable(
                 "LiDAR backend 'embree' needs the embreex package (pip install embreex); use backend 'mujoco'"
             )
+        self._pool: ThreadPoolExecutor | None = None
+        self.set_threads(threads)
+        self._ego_cache: OrderedDict[Hashable, np.ndarray] = OrderedDict()
+
+    def set_threads(self, threads: int) -> None:
+        """Trace with ``threads`` threads from now on (embreex releases the GIL while tracing)."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=True)
         self.threads = max(1, int(threads))
         self._pool = (
             ThreadPoolExecutor(self.threads, thread_name_prefix="embree") if self.threads > 1 else None
         )
-        self._ego_cache: OrderedDict[Hashable, np.ndarray] = OrderedDict()
 
     def prepare(self, compiled: CompiledScene) -> None:
         self.compiled = compiled
         self.meshes: SceneMeshes = triangulate(compiled.model)
-        self._static = EmbreeMesh(self.meshes.static)
-        groups = self.meshes.groups
-        self._groups = [EmbreeMesh(g.mesh) for g in groups]
-        self._group_mocap = np.array([g.mocap_id for g in groups], dtype=np.int64)
-        self._group_body = np.array([g.body_id for g in groups], dtype=np.int64)
-        self._group_centre = np.array([g.centre for g in groups]).reshape(-1, 3)
-        self._group_radius = np.array([g.radius for g in groups]) * (1 + 1e-6) + 1e-6
+        poser = poser_of(compiled)
+        # Mocap bodies that never move (parked agents: static trajectories) join the static scene.
+        static_parts = [self.meshes.static]
+        movers = []
+        for g in self.meshes.groups:
+            traj = poser.trajectory[g.mocap_id]
+            if traj is None or isinstance(traj, StaticTrajectory):
+                static_parts.append(g.mesh.transformed(poser.pose(g.mocap_id, np.zeros(1))[0]))
+            else:
+                movers.append(g)
+        self._static = EmbreeMesh(TriMesh.concat(static_parts))
+        self._movers = movers
+        self._groups = [EmbreeMesh(g.mesh) for g in movers]  # per body, for generic casts
+        self._group_mocap = np.array([g.mocap_id for g in movers], dtype=np.int64)
+        self._group_body = np.array([g.body_id for g in movers], dtype=np.int64)
+        self._group_centre = np.array([g.centre for g in movers], dtype=np.float64).reshape(-1, 3)
+        self._group_radius = np.array([g.radius for g in movers], dtype=np.float64) * (1 + 1e-6) + 1e-6
+        # All movers in one scene, each centred in its own cell of a grid spaced wider than two
+        # diameters: a ray clipped to its body's bounding sphere can never reach another cell.
+        G = len(movers)
+        side = max(1, math.ceil(G ** (1 / 3) - 1e-9))
+        spacing = 4.0 * float(self._group_radius.max(initial=1.0)) + 1.0
+        ijk = np.stack(np.unravel_index(np.arange(G), (side, side, side)), axis=1).astype(np.float64)
+        self._cell = (ijk - (side - 1) / 2) * spacing  # (G, 3) cell centres
+        parts = [
+            TriMesh(g.mesh.vertices - g.centre + self._cell[i], g.mesh.faces, g.mesh.tri_geom)
+            for i, g in enumerate(movers)
+        ]
+        self._mover_scene = EmbreeMesh(TriMesh.concat(parts))
         self._ego = EmbreeMesh(self.meshes.ego)
-        ego = mujoco.mj_name2id(compiled.model, mujoco.mjtObj.mjOBJ_BODY, "ego")
-        self._ego_body = ego
+        self._ego_body = mujoco.mj_name2id(compiled.model, mujoco.mjtObj.mjOBJ_BODY, EGO_BODY)
         self._ego_cache.clear()
-        self._body_T = np.tile(np.eye(4), (compiled.model.nbody, 1, 1))
         data = mujoco.MjData(compiled.model)
         mujoco.mj_kinematics(compiled.model, data)
         self.update(data)
@@ -160,6 +280,7 @@ class EmbreeBackend:
         origins = np.asarray(origins, dtype=np.float64).reshape(-1, 3)
         dirs = np.asarray(dirs, dtype=np.float64).reshape(-1, 3)
         dist, geom, ng = self._static.trace(origins, dirs, max_range, self._pool)
+        dist = dist.astype(np.float64)
         normal = _unit(ng)
         parts = [(self._groups[i], self._body_T[b]) for i, b in enumerate(self._group_body)]
         if self._ego_body >= 0:
@@ -181,6 +302,7 @@ class EmbreeBackend:
             sel = idx[better]
             dist[sel], geom[sel] = d_l[better], g_l[better]
             normal[sel] = _unit(n_l[better].astype(np.float64) @ R.T)
+        normal[geom < 0] = 0.0
         return RayHits(dist, geom, self._face(normal, dirs))
 
     @staticmethod
@@ -197,84 +319,112 @@ class EmbreeBackend:
         origins = np.repeat(T[:, :3, 3].astype(np.float32), M, axis=0)
         ego = self._ego_dist(rays)
         # A ray that meets the ego first returns nothing: nothing beyond the ego needs tracing.
-        tfar = np.minimum(ego.reshape(-1), rays.max_range)
+        tfar = np.minimum(ego.reshape(-1), np.float32(rays.max_range))
         dist, geom, ng = self._static.trace(origins, dirs_w, tfar, self._pool)
-        if len(self._groups):
+        if self._movers:
             self._cast_groups(rays, dist, geom, ng)
-        normal = _unit(ng)
-        normal[_dot(normal, dirs_w) > 0] *= -1
-        return SweepHits(dist.reshape(C, M), geom.reshape(C, M), normal.reshape(C, M, 3), ego)
+        return SweepHits(dist.reshape(C, M), geom.reshape(C, M), ng.reshape(C, M, 3), ego)
 
     def _cast_groups(self, rays: SweepRays, dist: np.ndarray, geom: np.ndarray, ng: np.ndarray) -> None:
-        """Trace rays that may meet a moving body in its own frame; keep hits nearer than ``dist``.
+        """Trace the rays that may meet a moving body in the body's frame; keep hits nearer than
+        ``dist`` (``dist``, ``geom`` and the world-frame normals ``ng`` are updated in place).
 
-        ``ng`` gets world-frame normals of the winning group hits (in place, like ``dist``/``geom``).
+        Body poses are evaluated at knots and interpolated linearly in between (see :func:`_knots`).
+        Culling, all conservative: (1) per block of columns, each body's bounding sphere grown by its
+        own and the sensor's motion within the block against the block's azimuth/elevation window;
+        (2) per column of a surviving block, the sphere at the column's time; (3) per ray, the
+        elevation window, then the exact ray-sphere test. Surviving rays are clipped to the sphere
+        and traced together in the movers' scene.
         """
-        M = rays.rays_per_column
-        Tm = rays.mocap_T[:, self._group_mocap]  # (S, G, 4, 4)
-        R_s, o = rays.T_world_from_sensor[:, :3, :3], rays.T_world_from_sensor[:, :3, 3]
-        c_slice = np.matmul(Tm[..., :3, :3], self._group_centre[:, :, None])[..., 0] + Tm[..., :3, 3]
-        rel = c_slice[rays.column_slice] - o[:, None, :]  # (C, G, 3) world
-        p = np.matmul(rel, R_s)  # (C, G, 3) sensor frame (rows: R^T rel)
-        rng = np.sqrt(_dot(p, p))
-        r = self._group_radius[None, :]
-        reach = rng - r < rays.max_range
-        inside = rng <= r
-        safe = np.maximum(rng, 1e-9)
-        beta = np.arcsin(np.clip(r / safe, 0.0, 1.0))
-        elev = np.arcsin(np.clip(p[..., 2] / safe, -1.0, 1.0))
-        alpha = np.arctan2(p[..., 1], p[..., 0])
-        pole = np.abs(elev) + beta >= math.pi / 2 - 1e-9
-        half_w = np.where(
-            pole, math.pi, np.arcsin(np.clip(np.sin(beta) / np.maximum(np.cos(elev), 1e-9), 0.0, 1.0))
+        M, G = rays.rays_per_column, len(self._movers)
+        T_s = rays.T_world_from_sensor
+        o_s, R_s = T_s[:, :3, 3], T_s[:, :3, :3]
+        first, last, ka, kb, col_block, w, times = _knots(rays)
+        P = np.empty((times.shape[0], G, 3, 4))
+        for g in range(G):
+            P[:, g] = rays.poser.pose(int(self._group_mocap[g]), times)[:, :3, :]
+        centres = np.matmul(P[..., :3], self._group_centre[None, :, :, None])[..., 0] + P[..., 3]  # (K, G, 3)
+        # (1) blocks.
+        cA, cB = centres[ka], centres[kb]
+        cm = 0.5 * (cA + cB)
+        grow = 0.5 * _norm(cB - cA) + 1e-4
+        mc = (first + last) // 2
+        s_grow = np.maximum.reduceat(_norm(o_s - o_s[mc][col_block]), first)
+        turn = np.maximum.reduceat(_rotation_angle(R_s[mc][col_block], R_s), first)
+        p = np.matmul(cm - o_s[mc][:, None, :], R_s[mc])  # (nb, G, 3) in the middle column's frame
+        az0, az1 = rays.column_azimuth[first], rays.column_azimuth[last]
+        radius = self._group_radius[None, :] + grow + s_grow[:, None]
+        cand = _cone_test(
+            p, radius, 0.5 * (az0 + az1)[:, None], 0.5 * np.abs(az0 - az1)[:, None], turn[:, None], rays
         )
-        off, el = rays.ray_azimuth_offset, rays.ray_elevation
-        off_mid, off_half = 0.5 * (off.max() + off.min()), 0.5 * (off.max() - off.min())
-        d_az = _wrap(rays.column_azimuth[:, None] + off_mid - alpha)
-        tol = 1e-6
-        cand = reach & (
-            inside
-            | (
-                (np.abs(d_az) <= half_w + off_half + tol)
-                & (el.max() >= elev - beta - tol)
-                & (el.min() <= elev + beta + tol)
-            )
-        )
-        g_idx, k_idx = np.nonzero(cand.T)  # pairs, grouped by body
-        if g_idx.size == 0:
+        gb, bb = np.nonzero(cand.T)
+        if gb.size == 0:
             return
-        # Ray-level test in the sensor frame, all pairs at once: (P, M).
-        a = _wrap(rays.column_azimuth[k_idx, None] + off[None, :] - alpha[k_idx, g_idx, None])
-        ok = (np.abs(a) <= half_w[k_idx, g_idx, None] + tol) & (
-            np.abs(el[None, :] - elev[k_idx, g_idx, None]) <= beta[k_idx, g_idx, None] + tol
+        # (2) columns of the surviving blocks.
+        span = last[bb] - first[bb] + 1
+        g_idx = np.repeat(gb, span)
+        k_idx = _ragged_arange(first[bb], span)
+        wk = w[k_idx][:, None, None]
+        Pa, Pb = P[ka[col_block[k_idx]], g_idx], P[kb[col_block[k_idx]], g_idx]
+        Pk = Pa + wk * (Pb - Pa)  # (n, 3, 4) body pose at the column's time
+        c_w = np.matmul(Pk[:, :, :3], self._group_centre[g_idx][:, :, None])[:, :, 0] + Pk[:, :, 3]
+        p = np.matmul((c_w - o_s[k_idx])[:, None, :], R_s[k_idx])[:, 0, :]
+        r = self._group_radius[g_idx]
+        keep, (elev, alpha, beta, half_w, inside) = _cone_test(
+            p, r, rays.column_azimuth[k_idx], 0.0, 0.0, rays, details=True
         )
-        ok |= inside[k_idx, g_idx, None]
-        pair, m = np.nonzero(ok)
+        sel = np.flatnonzero(keep)
+        if sel.size == 0:
+            return
+        g_idx, k_idx, Pk = g_idx[sel], k_idx[sel], Pk[sel]
+        elev, alpha, beta, half_w, inside = elev[sel], alpha[sel], beta[sel], half_w[sel], inside[sel]
+        # (3) rays of those columns inside the elevation window (contiguous in sorted elevation).
+        el = rays.ray_elevation
+        order = np.argsort(el, kind="stable")
+        el_sorted = el[order]
+        lo = np.where(inside, 0, np.searchsorted(el_sorted, elev - beta - _TOL, "left"))
+        hi = np.where(inside, M, np.searchsorted(el_sorted, elev + beta + _TOL, "right"))
+        count = np.maximum(hi - lo, 0)
+        pair = np.repeat(np.arange(sel.size), count)
+        m = order[_ragged_arange(lo, count)]
         if pair.size == 0:
             return
         k = k_idx[pair]
+        a = _wrap(rays.column_azimuth[k] + rays.ray_azimuth_offset[m] - alpha[pair])
+        ok = inside[pair] | (np.abs(a) <= half_w[pair] + _TOL)
+        pair, m, k = pair[ok], m[ok], k[ok]
         ray = k * M + m
-        # Into each body's frame at the column's slice: x_local = R^T (x_world - t).
-        Tp = Tm[rays.column_slice[k_idx], g_idx]  # (P, 4, 4)
-        R_p, t_p = Tp[:, :3, :3], Tp[:, :3, 3]
-        o_pair = np.matmul((o[k_idx] - t_p)[:, None, :], R_p)[:, 0, :]  # (P, 3)
-        o_local = o_pair[pair]
-        d_local = np.matmul(rays.dirs_world[k_idx], R_p.astype(np.float32))[ok]  # (n, 3)
-        g_of = g_idx[pair]
-        bounds = np.searchsorted(g_of, np.arange(len(self._groups) + 1))
-        for gi in np.flatnonzero(np.diff(bounds)):
-            lo, hi = bounds[gi], bounds[gi + 1]
-            rid = ray[lo:hi]
-            d_l, geo_l, n_l = self._groups[gi].trace(o_local[lo:hi], d_local[lo:hi], dist[rid])
-            better = d_l < dist[rid]
-            if not better.any():
-                continue
-            # A ray can meet several bodies; process bodies in turn so the nearest one wins.
-            sel = rid[better]
-            dist[sel], geom[sel] = d_l[better], geo_l[better]
-            Rw = R_p[pair[lo:hi][better]].astype(np.float32)
-            nl = n_l[better]
-            ng[sel] = Rw[:, :, 0] * nl[:, 0:1] + Rw[:, :, 1] * nl[:, 1:2] + Rw[:, :, 2] * nl[:, 2:3]
+        # Into the body frame (x_local = R^T (x_world - t)), relative to the sphere centre.
+        R_p, t_p = Pk[:, :, :3], Pk[:, :, 3]
+        o_rel = np.matmul((o_s[k_idx] - t_p)[:, None, :], R_p)[:, 0, :] - self._group_centre[g_idx]
+        Rr = R_p[pair].astype(np.float32)
+        dw = rays.dirs_world.reshape(-1, 3)[ray]
+        d_l = Rr[:, 0, :] * dw[:, 0:1] + Rr[:, 1, :] * dw[:, 1:2] + Rr[:, 2, :] * dw[:, 2:3]
+        oc = o_rel[pair]
+        b = _dot(oc, d_l)
+        rad = self._group_radius[g_idx[pair]]
+        disc = b * b - (_dot(oc, oc) - rad * rad)
+        root = np.sqrt(np.maximum(disc, 0.0))
+        t0 = np.maximum(-b - root, 0.0)
+        t1 = -b + root
+        limit = np.minimum(dist[ray] - t0, t1 - t0 + 1e-3)
+        ok = (disc >= 0) & (limit > 0)
+        if not ok.any():
+            return
+        pair, ray, t0, d_l, limit = pair[ok], ray[ok], t0[ok], d_l[ok], limit[ok]
+        org = oc[ok] + t0[:, None] * d_l + self._cell[g_idx[pair]]
+        d_h, g_h, n_h = self._mover_scene.trace(org, d_l, limit, self._pool)
+        hit = np.flatnonzero(g_h >= 0)
+        if hit.size == 0:
+            return
+        ray_h, d_tot = ray[hit], (t0[hit] + d_h[hit]).astype(dist.dtype)
+        np.minimum.at(dist, ray_h, d_tot)
+        won = hit[dist[ray_h] == d_tot]  # a ray may meet several bodies: the nearest wins
+        rw = ray[won]
+        geom[rw] = g_h[won]
+        Rw = Rr[won]
+        nl = n_h[won]
+        ng[rw] = Rw[:, :, 0] * nl[:, 0:1] + Rw[:, :, 1] * nl[:, 1:2] + Rw[:, :, 2] * nl[:, 2:3]
 
     def _ego_dist(self, rays: SweepRays) -> np.ndarray:
         """(C, M) distance from the sensor to the ego body along each ray (inf if never), cached."""

@@ -25,9 +25,9 @@ import numpy as np
 
 from ..scene.core import EGO_BODY, EGO_GEOM_GROUP
 
-MAX_SAG_M = 0.002
+MAX_SAG_M = 0.005
 """Largest distance (m) between a tessellated curved primitive and its exact surface (before capping)."""
-MIN_SEGMENTS, MAX_SEGMENTS = 12, 64
+MIN_SEGMENTS, MAX_SEGMENTS = 12, 48
 """Bounds on the segments around a sphere, cylinder or capsule (the cap limits sag on big radii)."""
 INFINITE_PLANE_HALF_SIZE = 1.0e4
 """Half size (m) of the square that stands in for an infinite MuJoCo plane (size 0)."""
@@ -239,6 +239,25 @@ def geom_triangles(model: mujoco.MjModel, gid: int) -> tuple[np.ndarray, np.ndar
     if t == _G.mjGEOM_HFIELD:
         return _hfield(model, int(model.geom_dataid[gid]))
     return None
+
+
+def sag_bound(model: mujoco.MjModel) -> np.ndarray:
+    """(ngeom,) largest distance (m) between each geom's triangles and its exact surface: 0 for boxes,
+    planes, height fields and meshes; for curved primitives twice the chord sag of their segments
+    (a split quad's centre). A ray meeting the surface at incidence θ differs by at most sag / cos θ."""
+    out = np.zeros(model.ngeom)
+    curved = {
+        int(_G.mjGEOM_SPHERE),
+        int(_G.mjGEOM_ELLIPSOID),
+        int(_G.mjGEOM_CYLINDER),
+        int(_G.mjGEOM_CAPSULE),
+    }
+    for gid in range(model.ngeom):
+        t = int(model.geom_type[gid])
+        if t in curved:
+            r = float(model.geom_size[gid].max() if t == _G.mjGEOM_ELLIPSOID else model.geom_size[gid, 0])
+            out[gid] = 2.0 * r * (1.0 - math.cos(math.pi / _segments(r)))
+    return out
 
 
 def invisible_geoms(model: mujoco.MjModel) -> np.ndarray:

@@ -33,6 +33,19 @@ class MujocoBackend:
         self._pool: ThreadPoolExecutor | None = None
         self._ego_cache: OrderedDict[Hashable, np.ndarray] = OrderedDict()
 
+    def set_threads(self, threads: int) -> None:
+        """Cast with ``threads`` threads (one MjData each) from now on."""
+        self.threads = max(1, int(threads))
+        if self._pool is not None:
+            self._pool.shutdown(wait=True)
+            self._pool = None
+        if self.threads > 1:
+            self._pool = ThreadPoolExecutor(self.threads, thread_name_prefix="mjray")
+        if hasattr(self, "model"):
+            self._datas = [mujoco.MjData(self.model) for _ in range(self.threads)]
+            for d in self._datas:
+                mujoco.mj_kinematics(self.model, d)
+
     def prepare(self, compiled: CompiledScene) -> None:
         m = compiled.model
         self.compiled = compiled
@@ -84,7 +97,7 @@ class MujocoBackend:
     # -- sweeps -------------------------------------------------------------------------------------
     def cast_sweep(self, rays: SweepRays) -> SweepHits:
         C, M = rays.n_columns, rays.rays_per_column
-        pos, quat = mocap_pos_quat(rays.mocap_T)  # (S, n_mocap, 3), (S, n_mocap, 4)
+        pos, quat = mocap_pos_quat(rays.poser.all(rays.slice_time))  # (S, n_mocap, 3), (S, n_mocap, 4)
         origins = np.ascontiguousarray(rays.T_world_from_sensor[:, :3, 3])
         vec = np.ascontiguousarray(rays.dirs_world, dtype=np.float64).reshape(C, 3 * M)
         dist = np.empty((C, M))

@@ -10,6 +10,7 @@ import mujoco
 import numpy as np
 
 from ..scene.core import CompiledScene
+from .poses import MocapPoser
 
 
 @dataclass(frozen=True)
@@ -37,7 +38,8 @@ class SweepRays:
     as angles in the sensor frame (ray (k, m) has azimuth column_azimuth[k] + ray_azimuth_offset[m]);
     backends use them to cull moving bodies.
     ``column_slice (C,) int``: index of the time slice whose agent poses column k sees;
-    ``mocap_T (S, n_mocap, 4, 4)``: every mocap body's pose at each slice.
+    ``slice_time (S,)``: the instant (scene clock, s) of each slice's agent poses, evaluated by
+    ``poser`` (:class:`~tolid_sim.lidar.poses.MocapPoser`).
     ``T_ego_from_sensor (4, 4)``: the mount; the ego body is rigid to the sensor and is tested in the
     sensor's own frame, so its result depends only on ``key`` (a hashable of pattern and mount).
     ``max_range``: hits farther than this (m) are reported as misses.
@@ -50,7 +52,8 @@ class SweepRays:
     ray_azimuth_offset: np.ndarray
     ray_elevation: np.ndarray
     column_slice: np.ndarray
-    mocap_T: np.ndarray
+    slice_time: np.ndarray
+    poser: MocapPoser
     T_ego_from_sensor: np.ndarray
     max_range: float
     key: Hashable
@@ -67,8 +70,9 @@ class SweepRays:
 @dataclass(frozen=True)
 class SweepHits:
     """Per-ray results of a sweep, shaped (C, M): the first hit on anything but the ego
-    (``dist``, ``geom``, ``normal`` (C, M, 3) world frame, as :class:`RayHits`) and ``ego_dist``, the
-    distance at which the ray meets the ego vehicle's own body (``inf`` if never)."""
+    (``dist`` float32 or float64 with ``inf`` misses, ``geom`` int32 with -1 misses, and ``normal``
+    (C, M, 3) float32 world-frame surface normal, *not necessarily unit length*, zero on misses) and
+    ``ego_dist``, the distance at which the ray meets the ego vehicle's own body (``inf`` if never)."""
 
     dist: np.ndarray
     geom: np.ndarray
@@ -85,6 +89,10 @@ class RayCaster(Protocol):
 
     def prepare(self, compiled: CompiledScene) -> None:
         """Build everything static (acceleration structures) for ``compiled``."""
+        ...
+
+    def set_threads(self, threads: int) -> None:
+        """Use ``threads`` threads from now on."""
         ...
 
     def update(self, data: mujoco.MjData) -> None:

@@ -23,11 +23,29 @@ import numpy as np
 from ..spec import Drop, Intensity
 
 
+def draw_noise(n: int, std: float, rng: np.random.Generator) -> np.ndarray | None:
+    """(n,) float32 range noise N(0, std²) in metres, or None when ``std`` is 0 (nothing drawn)."""
+    if std <= 0:
+        return None
+    out = rng.standard_normal(n, dtype=np.float32)
+    out *= np.float32(std)
+    return out
+
+
+def draw_uniform(n: int, drop: Drop, rng: np.random.Generator) -> np.ndarray | None:
+    """(n,) float32 uniforms in [0, 1) for the drop decision, or None for ``model: none``."""
+    if drop.model == "none":
+        return None
+    return rng.random(n, dtype=np.float32)
+
+
 def add_range_noise(dist: np.ndarray, std: float, rng: np.random.Generator) -> np.ndarray:
     """``dist`` plus Gaussian noise of standard deviation ``std`` metres (returned as a new array)."""
-    if std <= 0:
-        return dist.astype(np.float64, copy=True)
-    return dist + std * rng.standard_normal(dist.shape)
+    noise = draw_noise(int(np.size(dist)), std, rng)
+    out = np.array(dist, dtype=np.float64, copy=True)
+    if noise is not None:
+        out += noise.reshape(out.shape)
+    return out
 
 
 def unit_intensity(
@@ -68,7 +86,7 @@ def keep_probability(
         p = np.where(intensity < drop.intensity_limit, np.clip(alpha * intensity + beta, 0.0, 1.0), 1.0)
         return base * p
     x = (
-        np.log(np.maximum(snr(dist, cos_incidence, reflectivity, attenuation), 1e-300))
+        np.log(np.maximum(snr(dist, cos_incidence, reflectivity, attenuation), 1e-30))
         - np.log(drop.snr_threshold)
     ) / drop.softness
     return base / (1.0 + np.exp(-np.clip(x, -60.0, 60.0)))

@@ -32,7 +32,7 @@ from . import realism
 from .backends import cached_backend
 from .errors import LidarError
 from .pattern import BeamPattern, pattern_of
-from .poses import mocap_transforms
+from .poses import poser_of
 from .rays import RayCaster, SweepRays
 
 
@@ -138,7 +138,6 @@ def simulate_sweep(
     n_slices = int(col_slice[-1]) + 1
     s_ids = np.arange(n_slices)
     mid = (np.searchsorted(col_slice, s_ids) + np.searchsorted(col_slice, s_ids, "right") - 1) // 2
-    mocap_T = mocap_transforms(compiled, t_col[mid])
 
     dirs_s = _directions(lidar, pattern)  # (C, M, 3) sensor frame
     dirs_w = np.matmul(dirs_s, T_ws[:, :3, :3].transpose(0, 2, 1).astype(np.float32))
@@ -152,7 +151,8 @@ def simulate_sweep(
         ray_azimuth_offset=az_off,
         ray_elevation=el,
         column_slice=col_slice,
-        mocap_T=mocap_T,
+        slice_time=t_col[mid],
+        poser=poser_of(compiled),
         T_ego_from_sensor=T_el,
         max_range=lidar.range_m.max + 6.0 * std + 1e-3,
         key=(lidar.model_dump_json(), T_el.tobytes()),
@@ -160,59 +160,64 @@ def simulate_sweep(
     hits = caster.cast_sweep(rays)
 
     # Divergence: the nearest sub-ray wins (the ego counts as a surface).
-    dist = hits.dist.reshape(C, J, n_sub)
-    ego = hits.ego_dist.reshape(C, J, n_sub)
-    nearest = np.minimum(dist, ego)
+    M = J * n_sub
     if n_sub > 1:
-        win = np.argmin(nearest, axis=2)
-        pick = (np.arange(C)[:, None], np.arange(J)[None, :], win)
-        d, e = dist[pick], ego[pick]
-        geom = hits.geom.reshape(C, J, n_sub)[pick]
-        normal = hits.normal.reshape(C, J, n_sub, 3)[pick]
-        ray_w = dirs_w.reshape(C, J, n_sub, 3)[pick]
+        nearest = np.minimum(hits.dist, hits.ego_dist).reshape(C, J, n_sub)
+        win = (np.arange(C * J) * n_sub + np.argmin(nearest, axis=2).reshape(-1)).reshape(C, J)
     else:
-        d, e = dist[..., 0], ego[..., 0]
-        geom, normal, ray_w = hits.geom, hits.normal, dirs_w
-    blocked = np.isfinite(e) & (e <= d)
-    hit = (geom >= 0) & np.isfinite(d) & ~blocked
-    n_ego = int(blocked.sum())
+        win = np.arange(C * M).reshape(C, J)
+    d = hits.dist.reshape(-1)[win]
+    e = hits.ego_dist.reshape(-1)[win]
+    geom = hits.geom.reshape(-1)[win]
+    blocked = (e < np.inf) & (e <= d)
+    hit = (geom >= 0) & ~blocked
+    n_ego = int(np.count_nonzero(blocked))
 
-    # Realism on the full (C, J) grid, so draws do not depend on which rays hit.
-    measured = realism.add_range_noise(np.where(hit, d, 0.0), std, rng)
+    # Random draws cover the full (C, J) grid, so they do not depend on which rays hit.
+    noise = realism.draw_noise(C * J, std, rng)
+    uniform = realism.draw_uniform(C * J, lidar.drop, rng)
+    hit_idx = np.flatnonzero(hit)  # everything below works on the N_hit returns only
+    w_hit = win.reshape(-1)[hit_idx]
+    measured = d.reshape(-1)[hit_idx].astype(np.float32)
+    if noise is not None:
+        measured += noise[hit_idx]
     lo, hi = lidar.range_m.min, lidar.range_m.max
     in_range = (measured >= lo) & (measured <= hi) & (measured > 0)
-    g = np.maximum(geom, 0)
-    refl = compiled.geom_reflectivity[g]
-    cos_inc = np.abs(
-        normal[..., 0] * ray_w[..., 0] + normal[..., 1] * ray_w[..., 1] + normal[..., 2] * ray_w[..., 2]
-    )
-    dist_for_model = np.maximum(measured, 0.0)
-    inten = realism.unit_intensity(lidar.intensity, dist_for_model, cos_inc, refl)
-    keep = realism.sample_keep(
-        lidar.drop, inten, dist_for_model, cos_inc, refl, lidar.intensity.atmosphere_attenuation, rng
-    )
-    valid = hit & in_range
-    final = valid & keep
-    idx = np.flatnonzero(final)
+    g_hit = geom.reshape(-1)[hit_idx]
+    refl = compiled.geom_reflectivity[g_hit]
+    n = hits.normal.reshape(-1, 3)[w_hit]
+    v = dirs_w.reshape(-1, 3)[w_hit]
+    nn = np.sqrt(n[:, 0] * n[:, 0] + n[:, 1] * n[:, 1] + n[:, 2] * n[:, 2])
+    cos_inc = np.abs(n[:, 0] * v[:, 0] + n[:, 1] * v[:, 1] + n[:, 2] * v[:, 2]) / np.maximum(nn, 1e-30)
+    r_model = np.maximum(measured, np.float32(0.0))
+    inten = realism.unit_intensity(lidar.intensity, r_model, cos_inc, refl)
+    valid_n = int(np.count_nonzero(in_range))
+    if uniform is not None:
+        p_keep = realism.keep_probability(
+            lidar.drop, inten, r_model, cos_inc, refl, lidar.intensity.atmosphere_attenuation
+        )
+        in_range &= uniform[hit_idx] < p_keep
+    final = np.flatnonzero(in_range)
+    idx = hit_idx[final]
     k, j = np.divmod(idx, J)
+    r = measured[final]
 
     # Points along the nominal beam centres, then into the frame at t_end if asked.
-    centre = dirs_s if n_sub == 1 else _centre_directions(pattern)
-    r = measured.reshape(-1)[idx]
+    centre = dirs_s if n_sub == 1 else _centre_directions(lidar, pattern)
+    pts = centre.reshape(-1, 3)[idx] * r[:, None]
     compensated = (not lidar.rolling) or lidar.motion_compensate
-    grid = centre * measured[..., None].astype(np.float32)  # (C, J, 3) column frames
     if lidar.rolling and compensated:
-        T_rel = (geometry.invert_transform(T_end) @ T_ws).astype(np.float32)  # column -> end frame
-        grid = np.matmul(grid, T_rel[:, :3, :3].transpose(0, 2, 1)) + T_rel[:, None, :3, 3]
-    pts = grid.reshape(-1, 3)[idx]
+        T_rel = (geometry.invert_transform(T_end) @ T_ws).astype(np.float32)[k]  # column -> end frame
+        x, y, z = pts[:, 0:1], pts[:, 1:2], pts[:, 2:3]
+        pts = T_rel[:, :3, 0] * x + T_rel[:, :3, 1] * y + T_rel[:, :3, 2] * z + T_rel[:, :3, 3]
     if lidar.rolling:
         times = pattern.column_time[k] + pattern.time_offset[j]
     else:
         times = np.full(idx.shape[0], pattern.period)
-    gi = geom.reshape(-1)[idx]
+    gi = g_hit[final]
     sweep = LidarSweep(
-        points=pts.astype(np.float32),
-        intensity=(inten.reshape(-1)[idx] * lidar.intensity.scale).astype(np.float32),
+        points=np.ascontiguousarray(pts, dtype=np.float32),
+        intensity=(inten[final] * np.float32(lidar.intensity.scale)).astype(np.float32),
         ring=j.astype(np.uint16),
         column=k.astype(np.uint32),
         time=times.astype(np.float64),
@@ -226,10 +231,10 @@ def simulate_sweep(
         T_world_from_lidar_columns=T_ws,
         motion_compensated=compensated,
         n_rays=C * J,
-        n_hits=int(hit.sum()),
+        n_hits=int(hit_idx.shape[0]),
         n_ego=n_ego,
-        n_out_of_range=int((hit & ~in_range).sum()),
-        n_dropped=int((valid & ~keep).sum()),
+        n_out_of_range=int(hit_idx.shape[0]) - valid_n,
+        n_dropped=valid_n - int(final.shape[0]),
     )
     if len(sweep) == 0:
         warnings.warn(
@@ -257,5 +262,12 @@ def _directions(lidar: LidarSpec, pattern: BeamPattern) -> np.ndarray:
     return out
 
 
-def _centre_directions(pattern: BeamPattern) -> np.ndarray:
-    return pattern.directions(subrays=False).astype(np.float32)
+def _centre_directions(lidar: LidarSpec, pattern: BeamPattern) -> np.ndarray:
+    """(C, J, 3) nominal beam-centre directions in the sensor frame (cached per spec)."""
+    key = (lidar.model_dump_json(), False)
+    out = _DIR_CACHE.get(key)
+    if out is None:
+        out = pattern.directions(subrays=False).astype(np.float32)
+        out.setflags(write=False)
+        _DIR_CACHE[key] = out
+    return out

@@ -19,9 +19,16 @@ from tolid_sim.lidar import (
 from tolid_sim.lidar.testing import TINY_EGO, make_lidar, street_scene
 from tolid_sim.scene import core
 
-RANGE_TOL_M = 0.01
-"""Stated Embree/MuJoCo range agreement on hits of the same geom away from grazing incidence: the
-tessellation sag (meshes.MAX_SAG_M, capped at MAX_SEGMENTS) over cos(incidence), plus float32."""
+FLOAT_TOL_M = 2e-4
+"""float32 tracing on a street of ±60 m."""
+
+
+def range_tolerance(model, geom: np.ndarray, cos: np.ndarray) -> np.ndarray:  # type: ignore[no-untyped-def]
+    """The stated Embree/MuJoCo range agreement on hits of the same geom: the tessellation sag of the
+    geom (meshes.sag_bound: 0 on boxes, planes, height fields and meshes) over cos(incidence), plus
+    float32 rounding."""
+    return meshes.sag_bound(model)[geom] / np.maximum(cos, 1e-3) + FLOAT_TOL_M
+
 
 needs_embree = pytest.mark.skipif(not embree_available(), reason="embreex not installed")
 
@@ -87,7 +94,8 @@ def test_generic_cast_agreement(street: core.CompiledScene) -> None:
     assert same.sum() > 0.99 * (m.hit & e.hit).sum()
     cos = np.abs(np.einsum("ij,ij->i", m.normal, d))
     ok = same & (cos > 0.2)
-    assert np.quantile(np.abs(m.dist[ok] - e.dist[ok]), 0.999) < RANGE_TOL_M
+    within = np.abs(m.dist[ok] - e.dist[ok]) <= range_tolerance(street.model, m.geom[ok], cos[ok])
+    assert within.mean() > 0.999
     cos_e = np.abs(np.einsum("ij,ij->i", e.normal, d))
     flat = np.isin(
         street.model.geom_type[np.maximum(m.geom, 0)],
@@ -117,7 +125,10 @@ def test_sweep_agreement_and_threads(street: core.CompiledScene) -> None:
     same = m.geom[im] == e1.geom[ie]
     assert same.mean() > 0.995
     err = np.abs(m.range_m[im][same] - e1.range_m[ie][same])
-    assert np.quantile(err, 0.99) < RANGE_TOL_M
+    assert np.quantile(err, 0.5) < FLOAT_TOL_M
+    # No incidence angles in a sweep: the sag bound at 60 degrees covers 99 % of the returns.
+    tol = range_tolerance(street.model, m.geom[im][same], np.full(int(same.sum()), 0.5))
+    assert np.mean(err <= tol) > 0.99
     assert m.n_ego == e1.n_ego
 
 
