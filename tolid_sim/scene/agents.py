@@ -187,51 +187,45 @@ class Population:
         return any(a < u1 and u0 < b for a, b in self._reserved.get(k, []))
 
     def _zone(self, strip: Strip, u0: float, zl: float) -> bool:
+        """One zone on ``strip`` from ``u0`` over ``zl`` m; its items are checked against everything
+        placed before (not against each other) and added together or not at all."""
         rng = self.rng
-        start = len(self.drafts)
-        state = (len(self.tracks.centre), self.tracks._stack)
-        cone_mesh = "cone_mesh"
-        ok = True
-        lat = strip.half_width + 0.15  # just across the edge line
-        u = u0
-        while u <= u0 + zl and ok:
-            p = strip.point(u, lat)
-            draft = Draft(
-                "traffic_cone",
-                shapes.traffic_cone(rng, cone_mesh),
-                _static(p[0], p[1], 0.0, strip.heading),
-                True,
+        drafts: list[tuple[Draft, tuple[float, float]]] = []
+        lat = strip.half_width + 0.3  # just across the edge line
+        for u in np.arange(u0, u0 + zl + 1e-6, 3.0):
+            p = strip.point(float(u), lat)
+            cone = shapes.traffic_cone(rng, "cone_mesh")
+            drafts.append(
+                (Draft("traffic_cone", cone, _static(p[0], p[1], 0.0, strip.heading), True), (0.1, 0.1))
             )
-            ok = self._accept(draft, (0.1, 0.1))
-            u += 3.0
         for uu in (u0, u0 + zl):
-            if not ok:
-                break
             p = strip.point(uu, 0.0)
-            bl = 2 * strip.half_width - 0.4
-            draft = Draft(
-                "barrier",
-                shapes.barrier(rng, bl),
-                _static(p[0], p[1], 0.0, strip.heading + math.pi / 2),
-                True,
+            shape = shapes.barrier(rng, 2 * strip.half_width - 0.4)
+            drafts.append(
+                (
+                    Draft("barrier", shape, _static(p[0], p[1], 0.0, strip.heading + math.pi / 2), True),
+                    (0.05, 0.05),
+                )
             )
-            ok = self._accept(draft, (0.05, 0.05))
-        if ok:
-            cv = self.recipe.road_users.construction_vehicle
-            length = float(rng.uniform(*cv.length))
-            width = min(float(rng.uniform(*cv.width)), 2 * strip.half_width + 0.2)
-            shape = shapes.construction_vehicle(
-                rng, min(length, zl - 3.0), width, float(rng.uniform(*cv.height))
-            )
-            p = strip.point(u0 + zl / 2 - shape.box_offset[0], 0.0)
-            draft = Draft("construction_vehicle", shape, _static(p[0], p[1], 0.0, strip.heading), True)
-            ok = self._accept(draft, (0.05, 0.0))
-        if not ok:  # roll back the whole zone
-            del self.drafts[start:]
-            n_keep = state[0]
-            del self.tracks.centre[n_keep:], self.tracks.yaw[n_keep:], self.tracks.half[n_keep:]
-            self.tracks._stack = None
-        return ok
+        cv = self.recipe.road_users.construction_vehicle
+        length = min(float(rng.uniform(*cv.length)), zl - 3.0)
+        width = min(float(rng.uniform(*cv.width)), 2 * strip.half_width - 0.2)
+        shape = shapes.construction_vehicle(rng, length, width, float(rng.uniform(*cv.height)))
+        p = strip.point(u0 + zl / 2 - shape.box_offset[0], 0.0)
+        drafts.append(
+            (Draft("construction_vehicle", shape, _static(p[0], p[1], 0.0, strip.heading), True), (0.05, 0.0))
+        )
+        footprints = []
+        for draft, margin in drafts:
+            c, yaw = self.tracks.footprint(draft.trajectory, draft.shape)
+            half = np.array([draft.shape.size[0] / 2 + margin[0], draft.shape.size[1] / 2 + margin[1]])
+            if not self.tracks.clear(c, yaw, half):
+                return False
+            footprints.append((c, yaw, half))
+        for (draft, _), fp in zip(drafts, footprints, strict=True):
+            self.tracks.add(*fp)
+            self.drafts.append(draft)
+        return True
 
     def parked_vehicles(self) -> None:
         """Fill the parking strips (and parking-lot bays) with parked vehicles by the classes' fills."""

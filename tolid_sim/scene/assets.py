@@ -207,7 +207,10 @@ def _spot(
             return None
         u = curb.clear + r + float(rng.uniform(0, usable))
         band = recipe.furniture_band()
-        p = curb.point(u, CURB_WIDTH + (band - CURB_WIDTH) / 2 if r < band else band + r * 0.5)
+        if r <= band / 2 + 0.1:  # small: in the furniture band
+            p = curb.point(u, CURB_WIDTH + (band - CURB_WIDTH) / 2)
+        else:  # large (a shelter, a kiosk): just behind the sidewalk, clear of the walking band
+            p = curb.point(u, recipe.roads.verge_width + recipe.roads.sidewalk_width + r + 0.3)
         return float(p[0]), float(p[1]), curb.height, curb.heading
     if asset.place in ("sidewalk", "roadside") and net.parking:  # ring layouts: beyond the shoulders
         strip = net.parking[int(rng.integers(len(net.parking)))]
