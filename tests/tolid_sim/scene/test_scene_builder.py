@@ -17,18 +17,32 @@ from tolid_sim.scene.core import EGO_BODY, CompiledScene, Scene
 from tolid_sim.scene.export import scene_xml
 from tolid_sim.scene.parts import obb_overlap
 
-from .conftest import small_recipe  # noqa: F401  (re-exported helper for the other test modules)
-
-VEHICLES = {SIM_INDEX[c] for c in ("car", "truck", "bus", "trailer", "construction_vehicle", "motorcycle",
-                                   "bicycle", "cyclist", "motorcyclist")}  # fmt: skip
+VEHICLES = {
+    SIM_INDEX[c]
+    for c in (
+        "car",
+        "truck",
+        "bus",
+        "trailer",
+        "construction_vehicle",
+        "motorcycle",
+        "bicycle",
+        "cyclist",
+        "motorcyclist",
+    )
+}
 DRIVABLE = {SIM_INDEX[c] for c in ("road", "lane_marking", "parking")}
 WALKABLE = {SIM_INDEX[c] for c in ("sidewalk", "curb")}
 
 
 def _small(preset="urban", **kw):
-    from .conftest import small_recipe as sr
+    import importlib.util
+    from pathlib import Path
 
-    return sr(preset, **kw)
+    spec = importlib.util.spec_from_file_location("scene_conftest", Path(__file__).with_name("conftest.py"))
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod.small_recipe(preset, **kw)
 
 
 def test_same_recipe_and_seed_give_identical_model_xml():
@@ -207,8 +221,10 @@ def test_no_road_user_intersects_a_building(preset):
     # the ego too
     T = scene.ego_trajectory.pose(t)
     c = T[:, :2, 3] + T[:, :2, 0] * 1.3
-    hit = obb_overlap(c[:, None], np.arctan2(T[:, 1, 0], T[:, 0, 0])[:, None], np.broadcast_to([2.3, 0.95], (1, 1, 2)),
-                      C[None], np.zeros(len(C))[None], H[None])  # fmt: skip
+    yaw = np.arctan2(T[:, 1, 0], T[:, 0, 0])[:, None]
+    hit = obb_overlap(
+        c[:, None], yaw, np.broadcast_to([2.3, 0.95], (1, 1, 2)), C[None], np.zeros(len(C))[None], H[None]
+    )
     assert not hit.any()
 
 
