@@ -336,13 +336,11 @@ class EmbreeBackend:
         elevation window, then the exact ray-sphere test. Surviving rays are clipped to the sphere
         and traced together in the movers' scene.
         """
-        M, G = rays.rays_per_column, len(self._movers)
+        M = rays.rays_per_column
         T_s = rays.T_world_from_sensor
         o_s, R_s = T_s[:, :3, 3], T_s[:, :3, :3]
         first, last, ka, kb, col_block, w, times = _knots(rays)
-        P = np.empty((times.shape[0], G, 3, 4))
-        for g in range(G):
-            P[:, g] = rays.poser.pose(int(self._group_mocap[g]), times)[:, :3, :]
+        P = rays.poser.pose_interp(self._group_mocap, times)  # (K, G, 3, 4)
         centres = np.matmul(P[..., :3], self._group_centre[None, :, :, None])[..., 0] + P[..., 3]  # (K, G, 3)
         # (1) blocks.
         cA, cB = centres[ka], centres[kb]

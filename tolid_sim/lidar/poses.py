@@ -7,7 +7,9 @@ returns exactly what ``set_time`` writes to ``data.mocap_pos`` / ``data.mocap_qu
 
 from __future__ import annotations
 
+import math
 import weakref
+from collections import OrderedDict
 
 import mujoco
 import numpy as np
@@ -36,6 +38,7 @@ class MocapPoser:
             bid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name)
             if bid >= 0 and model.body_mocapid[bid] >= 0:
                 self.trajectory[int(model.body_mocapid[bid])] = traj
+        self._tables: OrderedDict[tuple[int, bytes], np.ndarray] = OrderedDict()
 
     def pose(self, mocap_id: int, times: np.ndarray) -> np.ndarray:
         """(T, 4, 4) pose of mocap body ``mocap_id`` at ``times (T,)``."""
@@ -53,6 +56,53 @@ class MocapPoser:
             out[:, m] = self.pose(m, times)
         return out
 
+    def pose_interp(self, mocap_ids: np.ndarray, times: np.ndarray) -> np.ndarray:
+        """(T, len(mocap_ids), 3, 4) poses ``[R | t]`` linearly interpolated in cached pose tables.
+
+        Tables sample every trajectory at :data:`TABLE_DT` over chunks of :data:`TABLE_CHUNK` seconds
+        (computed once per chunk, kept for the last few chunks), so consecutive sweeps evaluate each
+        trajectory once per chunk instead of once per sweep. A body at speed v on a curve of radius ρ
+        is off its trajectory by at most (v·TABLE_DT)²/(8ρ): 0.01 mm at 15 m/s on ρ = 10 m.
+        """
+        ids = np.asarray(mocap_ids, dtype=np.int64).reshape(-1)
+        times = np.asarray(times, dtype=np.float64).reshape(-1)
+        u = times / TABLE_DT
+        i0 = np.floor(u).astype(np.int64)
+        w = (u - i0)[:, None, None, None]
+        per_chunk = int(round(TABLE_CHUNK / TABLE_DT))
+        chunk = np.floor_divide(i0, per_chunk)
+        out = np.empty((times.shape[0], ids.shape[0], 3, 4))
+        for c in np.unique(chunk):
+            sel = np.flatnonzero(chunk == c)
+            table = self._table(int(c), ids)  # (per_chunk + 2, n, 3, 4)
+            j = i0[sel] - int(c) * per_chunk
+            a, b = table[j], table[j + 1]
+            out[sel] = a + w[sel] * (b - a)
+        return out
+
+    def _table(self, chunk: int, ids: np.ndarray) -> np.ndarray:
+        key = (chunk, ids.tobytes())
+        table = self._tables.get(key)
+        if table is None:
+            per_chunk = int(round(TABLE_CHUNK / TABLE_DT))
+            t = (chunk * per_chunk + np.arange(per_chunk + 2)) * TABLE_DT
+            table = np.empty((t.shape[0], ids.shape[0], 3, 4))
+            for n, m in enumerate(ids):
+                table[:, n] = self.pose(int(m), t)[:, :3, :]
+            self._tables[key] = table
+            while len(self._tables) > _TABLES_KEPT:
+                self._tables.popitem(last=False)
+        else:
+            self._tables.move_to_end(key)
+        return table
+
+
+TABLE_DT = 0.002
+"""Sampling step (s) of the cached pose tables of :meth:`MocapPoser.pose_interp`."""
+TABLE_CHUNK = 0.5
+"""Time span (s) of one cached pose table."""
+_TABLES_KEPT = 6
+assert math.isclose(TABLE_CHUNK / TABLE_DT, round(TABLE_CHUNK / TABLE_DT))
 
 _POSERS: weakref.WeakKeyDictionary[CompiledScene, MocapPoser] = weakref.WeakKeyDictionary()
 

@@ -160,15 +160,13 @@ def simulate_sweep(
     hits = caster.cast_sweep(rays)
 
     # Divergence: the nearest sub-ray wins (the ego counts as a surface).
-    M = J * n_sub
     if n_sub > 1:
         nearest = np.minimum(hits.dist, hits.ego_dist).reshape(C, J, n_sub)
-        win = (np.arange(C * J) * n_sub + np.argmin(nearest, axis=2).reshape(-1)).reshape(C, J)
+        win = np.arange(C * J) * n_sub + np.argmin(nearest, axis=2).reshape(-1)
+        d, e, geom = hits.dist.reshape(-1)[win], hits.ego_dist.reshape(-1)[win], hits.geom.reshape(-1)[win]
     else:
-        win = np.arange(C * M).reshape(C, J)
-    d = hits.dist.reshape(-1)[win]
-    e = hits.ego_dist.reshape(-1)[win]
-    geom = hits.geom.reshape(-1)[win]
+        win = None
+        d, e, geom = hits.dist.reshape(-1), hits.ego_dist.reshape(-1), hits.geom.reshape(-1)
     blocked = (e < np.inf) & (e <= d)
     hit = (geom >= 0) & ~blocked
     n_ego = int(np.count_nonzero(blocked))
@@ -177,18 +175,20 @@ def simulate_sweep(
     noise = realism.draw_noise(C * J, std, rng)
     uniform = realism.draw_uniform(C * J, lidar.drop, rng)
     hit_idx = np.flatnonzero(hit)  # everything below works on the N_hit returns only
-    w_hit = win.reshape(-1)[hit_idx]
-    measured = d.reshape(-1)[hit_idx].astype(np.float32)
+    w_hit = hit_idx if win is None else win[hit_idx]
+    measured = d[hit_idx].astype(np.float32)
     if noise is not None:
         measured += noise[hit_idx]
     lo, hi = lidar.range_m.min, lidar.range_m.max
     in_range = (measured >= lo) & (measured <= hi) & (measured > 0)
-    g_hit = geom.reshape(-1)[hit_idx]
+    g_hit = geom[hit_idx]
     refl = compiled.geom_reflectivity[g_hit]
-    n = hits.normal.reshape(-1, 3)[w_hit]
-    v = dirs_w.reshape(-1, 3)[w_hit]
-    nn = np.sqrt(n[:, 0] * n[:, 0] + n[:, 1] * n[:, 1] + n[:, 2] * n[:, 2])
-    cos_inc = np.abs(n[:, 0] * v[:, 0] + n[:, 1] * v[:, 1] + n[:, 2] * v[:, 2]) / np.maximum(nn, 1e-30)
+    n = hits.normal.reshape(-1, 3)
+    v = dirs_w.reshape(-1, 3)
+    nx, ny, nz = n[w_hit, 0], n[w_hit, 1], n[w_hit, 2]
+    cos_inc = np.abs(nx * v[w_hit, 0] + ny * v[w_hit, 1] + nz * v[w_hit, 2]) / np.maximum(
+        np.sqrt(nx * nx + ny * ny + nz * nz), np.float32(1e-30)
+    )
     r_model = np.maximum(measured, np.float32(0.0))
     inten = realism.unit_intensity(lidar.intensity, r_model, cos_inc, refl)
     valid_n = int(np.count_nonzero(in_range))
@@ -202,14 +202,20 @@ def simulate_sweep(
     k, j = np.divmod(idx, J)
     r = measured[final]
 
-    # Points along the nominal beam centres, then into the frame at t_end if asked.
+    # Points along the nominal beam centres, then into the frame at t_end if asked (on the full grid:
+    # a batched 3x3 product per column is cheaper than gathering a transform per point).
     centre = dirs_s if n_sub == 1 else _centre_directions(lidar, pattern)
-    pts = centre.reshape(-1, 3)[idx] * r[:, None]
     compensated = (not lidar.rolling) or lidar.motion_compensate
     if lidar.rolling and compensated:
-        T_rel = (geometry.invert_transform(T_end) @ T_ws).astype(np.float32)[k]  # column -> end frame
-        x, y, z = pts[:, 0:1], pts[:, 1:2], pts[:, 2:3]
-        pts = T_rel[:, :3, 0] * x + T_rel[:, :3, 1] * y + T_rel[:, :3, 2] * z + T_rel[:, :3, 3]
+        T_rel = (geometry.invert_transform(T_end) @ T_ws).astype(np.float32)  # column -> end frame
+        r_grid = np.zeros(C * J, np.float32)
+        r_grid[idx] = r
+        grid = centre * r_grid.reshape(C, J, 1)
+        grid = np.matmul(grid, T_rel[:, :3, :3].transpose(0, 2, 1))
+        grid += T_rel[:, None, :3, 3]
+        pts = grid.reshape(-1, 3)[idx]
+    else:
+        pts = centre.reshape(-1, 3)[idx] * r[:, None]
     if lidar.rolling:
         times = pattern.column_time[k] + pattern.time_offset[j]
     else:

@@ -1,0 +1,191 @@
+"""LiDAR sweep throughput: each backend's full sweep against raw Embree on the same triangles.
+
+    .venv/bin/python bench/lidar.py [--scene urban] [--seed 0] [--repeat 5] [--t-end 2.0]
+
+For every LiDAR of every sensor preset, on the ``urban`` scene (a synthetic street when the scene
+builder is not available), one run measures, single-threaded and with every core:
+
+- ``raw``: ``embreex`` ``EmbreeScene.run(..., output=1)`` on one scene of all the scene's triangles
+  (posed at t_end, the ego included), casting exactly the sweep's rays (arrays prepared beforehand);
+- ``embree`` and ``mujoco``: the full :func:`tolid_sim.lidar.simulate_sweep` (rolling poses, labels,
+  realism, compaction), backends prepared beforehand.
+
+The ego body is resized to each rig's vehicle (``rig.ego``) before compiling. It prints points per
+sweep, milliseconds per sweep (median of ``--repeat``; wall clock and process CPU time), rays per second
+and the ratio of the embree backend's rays/s to raw Embree's with the same thread count; the targets
+are embree ≥ 0.7× raw and the 64 × 2048 (semantickitti) sweep under 50 ms on one core. On a shared
+machine the CPU-time figures (in brackets) are the ones to read for one core.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from tolid_sim.lidar import make_backend, simulate_sweep  # noqa: E402
+from tolid_sim.lidar.backends import default_threads  # noqa: E402
+from tolid_sim.lidar.embree_backend import EmbreeMesh  # noqa: E402
+from tolid_sim.lidar.pattern import beam_pattern  # noqa: E402
+from tolid_sim.lidar.poses import mocap_transforms  # noqa: E402
+from tolid_sim.lidar.sweep import column_times  # noqa: E402
+from tolid_sim.presets import preset_names  # noqa: E402
+from tolid_sim.scene.core import resize_ego  # noqa: E402
+from tolid_sim.spec import LidarSpec, load_rig  # noqa: E402
+
+
+def _synthetic_street(seed: int):  # type: ignore[no-untyped-def]
+    """~200 buildings, poles, trees and 20 moving cars with mesh bodies, on a plane (fallback scene)."""
+    import mujoco
+
+    from tolid_sim.scene import core
+
+    rng = np.random.default_rng(seed)
+    spec = core.new_spec("bench_street")
+    g = spec.worldbody.add_geom(name="ground", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[150, 150, 0.1])
+    core.label_geom(g, "road", 0, 0.2)
+    kinds = [mujoco.mjtGeom.mjGEOM_BOX, mujoco.mjtGeom.mjGEOM_CYLINDER, mujoco.mjtGeom.mjGEOM_SPHERE]
+    for i in range(240):
+        x, y = rng.uniform(-120, 120), rng.choice([-1, 1]) * rng.uniform(8, 60)
+        size = [rng.uniform(0.2, 6), rng.uniform(0.2, 6), rng.uniform(1, 8)]
+        g = spec.worldbody.add_geom(name=f"o{i}", type=kinds[i % 3], size=size, pos=[x, y, size[2]])
+        core.label_geom(g, ["building", "pole", "vegetation"][i % 3], 0, 0.4)
+    car = mujoco.MjSpec()  # a car-like mesh: a subdivided box of ~2k triangles
+    import trimesh
+
+    m = trimesh.creation.box(extents=[4.2, 1.8, 1.4]).subdivide().subdivide().subdivide()
+    spec.add_mesh(name="car", uservert=m.vertices.ravel().tolist(), userface=m.faces.ravel().tolist())
+    del car
+    agents = []
+    for i in range(20):
+        body = spec.worldbody.add_body(name=f"agent{i}", mocap=True)
+        g = body.add_geom(type=mujoco.mjtGeom.mjGEOM_MESH, meshname="car", pos=[0, 0, 0.7])
+        core.label_geom(g, "car", i + 1, 0.5)
+        lane = 1.75 if i % 2 else -1.75
+        traj = core.ConstantVelocityTrajectory(
+            (float(rng.uniform(-80, 80)), lane, 0.0), 0.0 if i % 2 else np.pi, float(rng.uniform(3, 12))
+        )
+        agents.append(core.Agent(i + 1, 1, f"agent{i}", (4.2, 1.8, 1.4), traj, (0, 0, 0.7)))
+    core.add_ego_body(spec, 4.6, 1.9, 1.6, 1.0)
+    ego = core.ConstantVelocityTrajectory((0.0, -1.75, 0.0), 0.0, 10.0)
+    return core.Scene(spec, ego, agents, name="synthetic")
+
+
+def _scene(name: str, seed: int):  # type: ignore[no-untyped-def]
+    try:
+        from tolid_sim.scene.builder import build_scene
+    except ImportError:
+        return _synthetic_street(seed), "synthetic street (scene builder not available)"
+    return build_scene(name, seed), f"{name} seed {seed}"
+
+
+def _timed(fn, repeat: int) -> tuple[float, float]:  # type: ignore[no-untyped-def]
+    """(median wall ms, median CPU ms of the whole process) over ``repeat`` calls after a warm-up.
+
+    The CPU figure is what the call costs on the cores it uses, whatever else runs on the machine;
+    single-threaded it is the time on one core."""
+    fn()  # warm-up (caches, BVH commit, thread start)
+    wall, cpu = [], []
+    for _ in range(repeat):
+        t, c = time.perf_counter(), time.process_time()
+        fn()
+        wall.append(time.perf_counter() - t)
+        cpu.append(time.process_time() - c)
+    return 1e3 * statistics.median(wall), 1e3 * statistics.median(cpu)
+
+
+def _raw_rays(compiled, lidar: LidarSpec, t_end: float) -> tuple[np.ndarray, np.ndarray]:  # type: ignore[no-untyped-def]
+    """float32 (R, 3) origins and directions of the sweep's rays in the world frame."""
+    p = beam_pattern(lidar)
+    T = compiled.T_world_from_ego(column_times(p, lidar, t_end)) @ lidar.T_ego_from_lidar()
+    d = np.matmul(p.directions(subrays=True), T[:, :3, :3].transpose(0, 2, 1))
+    o = np.broadcast_to(T[:, None, :3, 3], d.shape)
+    return np.ascontiguousarray(o.reshape(-1, 3), np.float32), np.ascontiguousarray(
+        d.reshape(-1, 3), np.float32
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--scene", default="urban")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--t-end", type=float, default=2.0)
+    ap.add_argument("--presets", nargs="*", default=None)
+    ap.add_argument("--no-mujoco", action="store_true", help="skip the (slow) mujoco backend")
+    args = ap.parse_args(argv)
+
+    scene, label = _scene(args.scene, args.seed)
+    cores = default_threads()
+    thread_counts = sorted({1, cores})
+    t_end = args.t_end
+    pool = ThreadPoolExecutor(cores)
+    names = args.presets or preset_names("sensors")
+    print(f"scene: {label}; t_end = {t_end} s; {cores} cores; median of {args.repeat} (mujoco: of 1)")
+    print("ms = wall-clock per sweep [cpu = process CPU ms]; Mray/s from wall time; x = backend rays/s over")
+    print("raw Embree rays/s at the same thread count (wall; in brackets from CPU time)")
+    cols = f"{'raw embree':>24s}  {'embree':>33s}  {'mujoco':>24s}"
+    header = f"{'preset/lidar':26s} {'rays':>7s} {'points':>7s} {'thr':>3s}  {cols}"
+    print(header)
+    print("-" * len(header))
+    for preset in names:
+        rig = load_rig(preset)
+        e = rig.ego
+        resize_ego(scene.mjspec, e.length, e.width, e.height, e.rear_overhang)
+        compiled = scene.compile()
+        t0 = time.perf_counter()
+        emb = make_backend("embree", compiled, threads=1)
+        prep_e = time.perf_counter() - t0
+        mjb = None if args.no_mujoco else make_backend("mujoco", compiled, threads=1)
+        mocap = mocap_transforms(compiled, np.array([t_end]))[0]
+        world = emb.meshes.world_mesh(mocap, compiled.T_world_from_ego(t_end))
+        raw = EmbreeMesh(world)
+        print(f"{preset}: {compiled.model.ngeom} geoms, {world.n_triangles} triangles, "
+              f"{len(emb._movers)} moving bodies; embree backend prepared in {prep_e:.1f} s")  # fmt: skip
+        data = compiled.new_data(t_end)
+        for lidar in rig.lidars:
+            o, d = _raw_rays(compiled, lidar, t_end)
+            n_rays = o.shape[0]
+            far = np.full(n_rays, 1e37, np.float32)
+            sweep = simulate_sweep(compiled, data, lidar, t_end, np.random.default_rng(0), emb)
+            for k in thread_counts:
+                bounds = np.linspace(0, n_rays, k + 1).astype(int)
+
+                def run_raw(b=bounds, o=o, d=d, far=far, raw=raw) -> None:  # type: ignore[no-untyped-def]
+                    if len(b) == 2:
+                        raw.scene.run(o, d, dists=far.copy(), output=1)
+                        return
+                    fs = [pool.submit(raw.scene.run, o[x:y], d[x:y], far[x:y].copy(), "INTERSECT", 1)
+                          for x, y in zip(b[:-1], b[1:], strict=True)]  # fmt: skip
+                    for f in fs:
+                        f.result()
+
+                raw_ms, raw_cpu = _timed(run_raw, args.repeat)
+                cells = [f"{raw_ms:7.1f} [{raw_cpu:6.1f}] {n_rays / raw_ms / 1e3:5.2f}"]
+                for be, rep in ((emb, args.repeat), (mjb, 1)):
+                    if be is None:
+                        cells.append(f"{'-':>24s}")
+                        continue
+                    be.set_threads(k)
+
+                    def run(be=be, lidar=lidar, c=compiled, data=data) -> None:  # type: ignore[no-untyped-def]
+                        simulate_sweep(c, data, lidar, t_end, np.random.default_rng(0), be)
+
+                    ms, cpu = _timed(run, rep)
+                    ratio = f" {raw_ms / ms:4.2f}x [{raw_cpu / cpu:4.2f}x]" if be is emb else ""
+                    cells.append(f"{ms:7.1f} [{cpu:6.1f}] {n_rays / ms / 1e3:5.2f}{ratio}")
+                tag = f"{preset}/{lidar.name}"
+                row = f"{cells[0]:>24s}  {cells[1]:>33s}  {cells[2]:>24s}"
+                print(f"{tag:26s} {n_rays:7d} {len(sweep):7d} {k:3d}  {row}", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
