@@ -359,14 +359,23 @@ class EmbreeBackend:
         if gb.size == 0:
             return
         # (2) columns of the surviving blocks.
-        span = last[bb] - first[bb] + 1
-        g_idx = np.repeat(gb, span)
-        k_idx = _ragged_arange(first[bb], span)
+        width = int((last - first).max()) + 1  # BLOCK, or the longest time slice
+        k_idx = (first[bb][:, None] + np.arange(width)[None, :]).ravel()
+        g_idx = np.repeat(gb, width)
+        inb = k_idx <= np.repeat(last[bb], width)
+        if not inb.all():
+            k_idx, g_idx = k_idx[inb], g_idx[inb]
         wk = w[k_idx][:, None, None]
-        Pa, Pb = P[ka[col_block[k_idx]], g_idx], P[kb[col_block[k_idx]], g_idx]
+        G = P.shape[1]
+        flat = P.reshape(-1, 3, 4)
+        Pa = np.take(flat, ka[col_block[k_idx]] * G + g_idx, axis=0)
+        Pb = np.take(flat, kb[col_block[k_idx]] * G + g_idx, axis=0)
         Pk = Pa + wk * (Pb - Pa)  # (n, 3, 4) body pose at the column's time
-        c_w = np.matmul(Pk[:, :, :3], self._group_centre[g_idx][:, :, None])[:, :, 0] + Pk[:, :, 3]
-        p = np.matmul((c_w - o_s[k_idx])[:, None, :], R_s[k_idx])[:, 0, :]
+        cl = np.take(self._group_centre, g_idx, axis=0)
+        c_w = Pk[:, :, 0] * cl[:, 0:1] + Pk[:, :, 1] * cl[:, 1:2] + Pk[:, :, 2] * cl[:, 2:3] + Pk[:, :, 3]
+        rel = c_w - np.take(o_s, k_idx, axis=0)
+        Rk = np.take(R_s, k_idx, axis=0)
+        p = Rk[:, 0, :] * rel[:, 0:1] + Rk[:, 1, :] * rel[:, 1:2] + Rk[:, 2, :] * rel[:, 2:3]  # R^T rel
         r = self._group_radius[g_idx]
         keep, (elev, alpha, beta, half_w, inside) = _cone_test(
             p, r, rays.column_azimuth[k_idx], 0.0, 0.0, rays, details=True
@@ -395,10 +404,10 @@ class EmbreeBackend:
         # Into the body frame (x_local = R^T (x_world - t)), relative to the sphere centre.
         R_p, t_p = Pk[:, :, :3], Pk[:, :, 3]
         o_rel = np.matmul((o_s[k_idx] - t_p)[:, None, :], R_p)[:, 0, :] - self._group_centre[g_idx]
-        Rr = R_p[pair].astype(np.float32)
-        dw = rays.dirs_world.reshape(-1, 3)[ray]
+        Rr = np.take(R_p.astype(np.float32), pair, axis=0)
+        dw = np.take(rays.dirs_world.reshape(-1, 3), ray, axis=0)
         d_l = Rr[:, 0, :] * dw[:, 0:1] + Rr[:, 1, :] * dw[:, 1:2] + Rr[:, 2, :] * dw[:, 2:3]
-        oc = o_rel[pair]
+        oc = np.take(o_rel, pair, axis=0)
         b = _dot(oc, d_l)
         rad = self._group_radius[g_idx[pair]]
         disc = b * b - (_dot(oc, oc) - rad * rad)
@@ -406,11 +415,12 @@ class EmbreeBackend:
         t0 = np.maximum(-b - root, 0.0)
         t1 = -b + root
         limit = np.minimum(dist[ray] - t0, t1 - t0 + 1e-3)
-        ok = (disc >= 0) & (limit > 0)
-        if not ok.any():
+        ok = np.flatnonzero((disc >= 0) & (limit > 0))
+        if ok.size == 0:
             return
-        pair, ray, t0, d_l, limit = pair[ok], ray[ok], t0[ok], d_l[ok], limit[ok]
-        org = oc[ok] + t0[:, None] * d_l + self._cell[g_idx[pair]]
+        pair, ray, t0, limit = pair[ok], ray[ok], t0[ok], limit[ok]
+        d_l = np.take(d_l, ok, axis=0)
+        org = np.take(oc, ok, axis=0) + t0[:, None] * d_l + np.take(self._cell, g_idx[pair], axis=0)
         d_h, g_h, n_h = self._mover_scene.trace(org, d_l, limit, self._pool)
         hit = np.flatnonzero(g_h >= 0)
         if hit.size == 0:

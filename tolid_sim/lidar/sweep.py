@@ -183,10 +183,10 @@ def simulate_sweep(
     in_range = (measured >= lo) & (measured <= hi) & (measured > 0)
     g_hit = geom[hit_idx]
     refl = compiled.geom_reflectivity[g_hit]
-    n = hits.normal.reshape(-1, 3)
-    v = dirs_w.reshape(-1, 3)
-    nx, ny, nz = n[w_hit, 0], n[w_hit, 1], n[w_hit, 2]
-    cos_inc = np.abs(nx * v[w_hit, 0] + ny * v[w_hit, 1] + nz * v[w_hit, 2]) / np.maximum(
+    n = np.take(hits.normal.reshape(-1, 3), w_hit, axis=0)  # np.take: fast row gathers
+    v = np.take(dirs_w.reshape(-1, 3), w_hit, axis=0)
+    nx, ny, nz = n[:, 0], n[:, 1], n[:, 2]
+    cos_inc = np.abs(nx * v[:, 0] + ny * v[:, 1] + nz * v[:, 2]) / np.maximum(
         np.sqrt(nx * nx + ny * ny + nz * nz), np.float32(1e-30)
     )
     r_model = np.maximum(measured, np.float32(0.0))
@@ -202,20 +202,25 @@ def simulate_sweep(
     k, j = np.divmod(idx, J)
     r = measured[final]
 
-    # Points along the nominal beam centres, then into the frame at t_end if asked (on the full grid:
-    # a batched 3x3 product per column is cheaper than gathering a transform per point).
-    centre = dirs_s if n_sub == 1 else _centre_directions(lidar, pattern)
+    # Points along the nominal beam centres, then into the frame at t_end if asked.
     compensated = (not lidar.rolling) or lidar.motion_compensate
-    if lidar.rolling and compensated:
+    if n_sub == 1 and lidar.rolling and compensated:
+        # p_end = R_end^T (r · d_world + o_column - o_end): rows of the world directions gathered above.
+        v_fin = np.take(v, final, axis=0)
+        shift = (T_ws[:, :3, 3] - T_end[:3, 3]).astype(np.float32)
+        pts = v_fin * r[:, None] + np.take(shift, k, axis=0)
+        pts = pts @ T_end[:3, :3].astype(np.float32)
+    elif lidar.rolling and compensated:  # sub-rays: the beam centres, column by column
+        centre = _centre_directions(lidar, pattern)
         T_rel = (geometry.invert_transform(T_end) @ T_ws).astype(np.float32)  # column -> end frame
         r_grid = np.zeros(C * J, np.float32)
         r_grid[idx] = r
-        grid = centre * r_grid.reshape(C, J, 1)
-        grid = np.matmul(grid, T_rel[:, :3, :3].transpose(0, 2, 1))
+        grid = np.matmul(centre * r_grid.reshape(C, J, 1), T_rel[:, :3, :3].transpose(0, 2, 1))
         grid += T_rel[:, None, :3, 3]
-        pts = grid.reshape(-1, 3)[idx]
+        pts = np.take(grid.reshape(-1, 3), idx, axis=0)
     else:
-        pts = centre.reshape(-1, 3)[idx] * r[:, None]
+        centre = dirs_s if n_sub == 1 else _centre_directions(lidar, pattern)
+        pts = np.take(centre.reshape(-1, 3), idx, axis=0) * r[:, None]
     if lidar.rolling:
         times = pattern.column_time[k] + pattern.time_offset[j]
     else:
