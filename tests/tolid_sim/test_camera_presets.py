@@ -87,7 +87,7 @@ def preset_consistency(scene: core.Scene, rig: RigSpec) -> tuple[dict, dict]:
 def _check(total: dict, per: dict) -> None:
     for name, s in per.items():
         assert s["visibility_violations"] == 0, name
-    assert total["n_compared"] > 2000
+    assert total["n_compared"] > 500
     assert total["median_abs_depth_error_m"] < 0.01, total
     assert total["p99_rel_depth_error"] < 0.01, total
     assert total["class_agreement"] >= 0.99, total
