@@ -24,7 +24,7 @@ ego:
 lighting:
   sun_azimuth_deg: [0, 360]
   sun_elevation_deg: [15, 60]
-  sun_intensity: [0.6, 0.9]
+  sun_intensity: [0.55, 0.85]
   ambient: [0.3, 0.42]
   sky_top_rgb: [75, 125, 205]
   sky_horizon_rgb: [210, 218, 232]

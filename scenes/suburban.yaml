@@ -22,7 +22,7 @@ ego:
 lighting:
   sun_azimuth_deg: [0, 360]
   sun_elevation_deg: [20, 60]
-  sun_intensity: [0.6, 0.9]
+  sun_intensity: [0.55, 0.85]
   ambient: [0.3, 0.42]
   sky_top_rgb: [80, 135, 210]
   sky_horizon_rgb: [215, 222, 235]

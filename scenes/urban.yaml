@@ -21,7 +21,7 @@ ego:
 lighting:
   sun_azimuth_deg: [0, 360]
   sun_elevation_deg: [30, 70]
-  sun_intensity: [0.55, 0.85]
+  sun_intensity: [0.5, 0.8]
   ambient: [0.28, 0.4]
   sky_top_rgb: [70, 120, 200]
   sky_horizon_rgb: [205, 215, 230]

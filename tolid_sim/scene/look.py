@@ -120,11 +120,23 @@ def add_materials(spec: mujoco.MjSpec, rng: np.random.Generator) -> None:
         (200, 200, 200),
     )
     _tex(spec, "t_fabric", _B.mjBUILTIN_FLAT, (255, 255, 255), (0, 0, 0), 32, noise, 0.2, (210, 210, 210))
-    # Window grids: a checker tile is one window bay (two texels of the 2x2 checker: window and wall).
-    for k in range(4):
-        wall = (255, 255, 255)
+    # Window grids: flat wall texels with edge marks (mullions) or 2x2 checkers (alternating bays).
+    for k in range(FACADES):
         window = [(70, 85, 100), (50, 60, 70), (95, 110, 125), (60, 70, 60)][k]
-        _tex(spec, f"t_facade_{k}", _B.mjBUILTIN_CHECKER, wall, window, 8)
+        if k % 2 == 0:
+            _tex(
+                spec,
+                f"t_facade_{k}",
+                _B.mjBUILTIN_FLAT,
+                window,
+                (0, 0, 0),
+                6,
+                _M.mjMARK_EDGE,
+                0.0,
+                (255, 255, 255),
+            )
+        else:
+            _tex(spec, f"t_facade_{k}", _B.mjBUILTIN_CHECKER, (255, 255, 255), window, 8)
     _mat(spec, "asphalt", "t_asphalt", (0.12, 0.12))
     _mat(spec, "asphalt_light", "t_asphalt_light", (0.12, 0.12))
     _mat(spec, "paint", None, rgba=(0.95, 0.95, 0.92, 1.0), specular=0.3)
@@ -153,6 +165,9 @@ def add_materials(spec: mujoco.MjSpec, rng: np.random.Generator) -> None:
 def add_sky_and_lights(spec: mujoco.MjSpec, recipe: Recipe, rng: np.random.Generator, extent: float) -> dict:
     """Skybox gradient, the sun (directional, from the recipe's ranges) and ambient light.
 
+    The ambient term sits on a second, shadowless directional fill light: in MuJoCo a shadowed
+    pixel loses the shadowing light's ambient as well, which would make shadows black.
+
     Returns the sampled lighting (sun direction (3,) pointing from the sun to the ground, intensities).
     """
     lt = recipe.lighting
@@ -172,13 +187,14 @@ def add_sky_and_lights(spec: mujoco.MjSpec, recipe: Recipe, rng: np.random.Gener
     light.pos = [-d * extent for d in direction]
     light.diffuse = [sun, sun, sun * 0.96]
     light.specular = [0.3 * sun] * 3
-    light.ambient = [amb, amb, amb * 1.05]
+    light.ambient = [0.0, 0.0, 0.0]  # a shadow-casting light's ambient term is shadowed too
     light.castshadow = lt.shadows
     fill = spec.worldbody.add_light(name="fill")
     fill.type = mujoco.mjtLightType.mjLIGHT_DIRECTIONAL
     fill.dir = [math.cos(az), math.sin(az), -0.6]
-    fill.diffuse = [0.12 * sun] * 3
+    fill.diffuse = [0.22 * sun] * 3
     fill.specular = [0.0, 0.0, 0.0]
+    fill.ambient = [amb, amb, amb * 1.05]
     fill.castshadow = False
     spec.visual.headlight.ambient = [0.05, 0.05, 0.05]
     spec.visual.headlight.diffuse = [0.1, 0.1, 0.1]

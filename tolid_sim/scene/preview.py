@@ -115,7 +115,7 @@ def _render(
     renderer = mujoco.Renderer(model, height=h, width=w)
     try:
         opt = mujoco.MjvOption()
-        opt.geomgroup[EGO_GEOM_GROUP] = 1 if segmentation else 0
+        opt.geomgroup[EGO_GEOM_GROUP] = 1  # previews show the ego (sensor renders hide it)
         if segmentation:
             renderer.enable_segmentation_rendering()
         renderer.update_scene(data, camera=camera, scene_option=opt)

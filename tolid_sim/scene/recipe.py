@@ -145,8 +145,8 @@ class Lighting(_Strict):
 
     sun_azimuth_deg: Range = (0.0, 360.0)
     sun_elevation_deg: Range = (25.0, 65.0)
-    sun_intensity: Range = (0.55, 0.85)  # diffuse
-    ambient: Range = (0.25, 0.4)
+    sun_intensity: Range = (0.5, 0.8)  # diffuse
+    ambient: Range = (0.28, 0.4)  # on a shadowless fill light, so shadows are not black
     shadows: bool = True
     sky_top_rgb: RGB = (70, 120, 200)
     sky_horizon_rgb: RGB = (200, 215, 235)
