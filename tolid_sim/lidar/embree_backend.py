@@ -22,7 +22,7 @@ from ..scene.core import EGO_BODY, CompiledScene, StaticTrajectory
 from .errors import BackendUnavailable
 from .meshes import SceneMeshes, TriMesh, triangulate
 from .poses import poser_of
-from .rays import RayHits, SweepHits, SweepRays
+from .rays import BLOCK, RayHits, SweepHits, SweepRays
 
 try:
     from embreex import rtcore_scene as _rtcs
@@ -33,8 +33,6 @@ except ImportError:  # pragma: no cover - exercised only where embreex is missin
     HAVE_EMBREE = False
 
 _EGO_CACHE = 8
-BLOCK = 32
-"""Columns per culling block for moving bodies."""
 _TOL = 1e-6  # rad, slack of the angular culling tests
 _MIN_CHUNK = 4096  # rays per thread below which one thread traces alone
 _FAR = np.float32(1e30)
@@ -133,31 +131,50 @@ def _ragged_arange(start: np.ndarray, count: np.ndarray) -> np.ndarray:
 
 
 def _knots(rays: SweepRays):  # type: ignore[no-untyped-def]
-    """Where moving bodies are posed: returns (first, last) column of each culling block, the knot
-    indices (ka, kb) bounding each block, each column's block and interpolation weight w, and the knot
-    times. With few time slices (at most one per :data:`BLOCK` columns) blocks are the slices and the
-    knots their exact times (w = 0). Otherwise knots sit every BLOCK columns and a column's body pose is
-    the linear interpolation of the knot poses at its time: for a body at speed v turning on radius ρ the
-    position error is at most (v·Δt)²/(8ρ) with Δt ≤ BLOCK columns (0.006 mm at 15 m/s, ρ = 10 m,
-    Δt = 1.6 ms), rotations likewise ((ω·Δt)²/8)."""
-    C = rays.n_columns
-    S = rays.slice_time.shape[0]
+    """Where moving bodies are posed, for the columns of ``rays``: returns (first, last) column of each
+    culling block (local to the chunk), the knot indices (ka, kb) bounding each block, each column's
+    block and interpolation weight w, and the knot times.
+
+    With few time slices (at most one per :data:`BLOCK` columns) blocks are the slices and the knots
+    their exact times (w = 0). Otherwise knots sit every BLOCK columns of the whole sweep and a
+    column's body pose is the linear interpolation of the knot poses at its time: for a body at speed v
+    turning on radius ρ the position error is at most (v·Δt)²/(8ρ) with Δt ≤ BLOCK columns (0.006 mm
+    at 15 m/s, ρ = 10 m, Δt = 1.6 ms), rotations likewise ((ω·Δt)²/8). Knots do not depend on how
+    the sweep is chunked across threads."""
     cs = rays.column_slice
-    if S <= -(-C // BLOCK) + 1:
-        first = np.searchsorted(cs, np.arange(S))
-        last = np.append(first[1:], C) - 1
-        ka = kb = np.arange(S)
-        return first, last, ka, kb, cs, np.zeros(C), rays.slice_time
-    first = np.arange(0, C, BLOCK)
-    last = np.minimum(first + BLOCK, C) - 1
-    nb = first.shape[0]
+    C_all = cs.shape[0]
+    k0, k1 = rays.columns
+    S = rays.slice_time.shape[0]
+    if S <= -(-C_all // BLOCK) + 1:
+        first_all = np.searchsorted(cs, np.arange(S))
+        last_all = np.append(first_all[1:], C_all) - 1
+        keep = (last_all >= k0) & (first_all < k1)
+        first = np.maximum(first_all[keep], k0) - k0
+        last = np.minimum(last_all[keep], k1 - 1) - k0
+        ka = np.flatnonzero(keep)
+        col_block = np.searchsorted(first, np.arange(k1 - k0), "right") - 1
+        return (
+            first,
+            last,
+            np.arange(ka.size),
+            np.arange(ka.size),
+            col_block,
+            np.zeros(k1 - k0),
+            rays.slice_time[ka],
+        )
     t_col = rays.slice_time[cs]
-    knot_cols = np.append(first, C - 1)
+    b0, b1 = k0 // BLOCK, -(-k1 // BLOCK)
+    starts = np.arange(b0, b1) * BLOCK
+    first = np.maximum(starts, k0) - k0
+    last = np.minimum(starts + BLOCK, k1) - 1 - k0
+    knot_cols = np.minimum(np.arange(b0, b1 + 1) * BLOCK, C_all - 1)
     times = t_col[knot_cols]
-    col_block = np.arange(C) // BLOCK
+    cols = np.arange(k0, k1)
+    col_block = cols // BLOCK - b0
     ta, tb = times[col_block], times[col_block + 1]
     span = tb - ta
-    w = np.divide(t_col - ta, span, out=np.zeros(C), where=span > 0)
+    w = np.divide(t_col[cols] - ta, span, out=np.zeros(cols.shape[0]), where=span > 0)
+    nb = b1 - b0
     return first, last, np.arange(nb), np.arange(1, nb + 1), col_block, w, times
 
 
@@ -317,15 +334,23 @@ class EmbreeBackend:
         T = rays.T_world_from_sensor
         dirs_w = rays.dirs_world.reshape(-1, 3)
         origins = np.repeat(T[:, :3, 3].astype(np.float32), M, axis=0)
-        ego = self._ego_dist(rays)
+        pool = self._pool if rays.worker is None else None
+        ego = self.ego_distances(rays) if rays.ego_dist is None else rays.ego_dist
         # A ray that meets the ego first returns nothing: nothing beyond the ego needs tracing.
         tfar = np.minimum(ego.reshape(-1), np.float32(rays.max_range))
-        dist, geom, ng = self._static.trace(origins, dirs_w, tfar, self._pool)
+        dist, geom, ng = self._static.trace(origins, dirs_w, tfar, pool)
         if self._movers:
-            self._cast_groups(rays, dist, geom, ng)
+            self._cast_groups(rays, dist, geom, ng, pool)
         return SweepHits(dist.reshape(C, M), geom.reshape(C, M), ng.reshape(C, M, 3), ego)
 
-    def _cast_groups(self, rays: SweepRays, dist: np.ndarray, geom: np.ndarray, ng: np.ndarray) -> None:
+    def _cast_groups(
+        self,
+        rays: SweepRays,
+        dist: np.ndarray,
+        geom: np.ndarray,
+        ng: np.ndarray,
+        pool: ThreadPoolExecutor | None,
+    ) -> None:
         """Trace the rays that may meet a moving body in the body's frame; keep hits nearer than
         ``dist`` (``dist``, ``geom`` and the world-frame normals ``ng`` are updated in place).
 
@@ -421,7 +446,7 @@ class EmbreeBackend:
         pair, ray, t0, limit = pair[ok], ray[ok], t0[ok], limit[ok]
         d_l = np.take(d_l, ok, axis=0)
         org = np.take(oc, ok, axis=0) + t0[:, None] * d_l + np.take(self._cell, g_idx[pair], axis=0)
-        d_h, g_h, n_h = self._mover_scene.trace(org, d_l, limit, self._pool)
+        d_h, g_h, n_h = self._mover_scene.trace(org, d_l, limit, pool)
         hit = np.flatnonzero(g_h >= 0)
         if hit.size == 0:
             return
@@ -434,7 +459,7 @@ class EmbreeBackend:
         nl = n_h[won]
         ng[rw] = Rw[:, :, 0] * nl[:, 0:1] + Rw[:, :, 1] * nl[:, 1:2] + Rw[:, :, 2] * nl[:, 2:3]
 
-    def _ego_dist(self, rays: SweepRays) -> np.ndarray:
+    def ego_distances(self, rays: SweepRays) -> np.ndarray:
         """(C, M) distance from the sensor to the ego body along each ray (inf if never), cached."""
         cached = self._ego_cache.get(rays.key)
         if cached is not None and cached.shape == rays.dirs_sensor.shape[:2]:

@@ -104,7 +104,7 @@ class MujocoBackend:
         geom = np.empty((C, M), dtype=np.int32)
         normal = np.empty((C, 3 * M))
         cutoff = float(rays.max_range) if np.isfinite(rays.max_range) else mujoco.mjMAXVAL
-        slices = np.asarray(rays.column_slice)
+        slices = np.asarray(rays.column_slice)[rays.columns[0] : rays.columns[1]]
 
         def work(k0: int, k1: int, d: mujoco.MjData) -> None:
             last = -1
@@ -121,7 +121,9 @@ class MujocoBackend:
                 )  # fmt: skip
 
         bounds = np.linspace(0, C, self.threads + 1).astype(int)
-        if self._pool is not None and C > 1:
+        if rays.worker is not None:
+            work(0, C, self._datas[rays.worker % len(self._datas)])
+        elif self._pool is not None and C > 1:
             futures = [
                 self._pool.submit(work, int(a), int(b), d)
                 for a, b, d in zip(bounds[:-1], bounds[1:], self._datas, strict=True)
@@ -131,7 +133,7 @@ class MujocoBackend:
         else:
             work(0, C, self._datas[0])
         hits = _finish(dist.ravel(), geom.ravel(), normal.reshape(-1, 3), rays.max_range)
-        ego_dist = self._ego_dist(rays).copy()
+        ego_dist = (self.ego_distances(rays) if rays.ego_dist is None else rays.ego_dist).copy()
         # Ego-subtree geoms outside the ego group block like the ego body itself.
         on_ego = hits.hit & self._is_ego[np.maximum(hits.geom, 0)]
         dist_out, geom_out, normal_out = hits.dist, hits.geom, hits.normal
@@ -143,7 +145,7 @@ class MujocoBackend:
             dist_out.reshape(C, M), geom_out.reshape(C, M), normal_out.reshape(C, M, 3), ego_dist
         )
 
-    def _ego_dist(self, rays: SweepRays) -> np.ndarray:
+    def ego_distances(self, rays: SweepRays) -> np.ndarray:
         """(C, M) distance from the sensor to the ego body along each ray (inf if never), cached."""
         cached = self._ego_cache.get(rays.key)
         if cached is not None and cached.shape == rays.dirs_sensor.shape[:2]:

@@ -43,6 +43,12 @@ class SweepRays:
     ``T_ego_from_sensor (4, 4)``: the mount; the ego body is rigid to the sensor and is tested in the
     sensor's own frame, so its result depends only on ``key`` (a hashable of pattern and mount).
     ``max_range``: hits farther than this (m) are reported as misses.
+
+    A sweep may be cast in chunks of columns (one per thread): then the per-column arrays above hold
+    the chunk's columns only, ``columns`` is the chunk's [first, last) range among all the sweep's
+    columns (``column_slice`` always covers all of them), ``ego_dist (C_chunk, M)`` the precomputed
+    ego distances, and ``worker`` the index of the calling thread (backends then use no threads of
+    their own, and worker-private state such as an ``MjData``).
     """
 
     T_world_from_sensor: np.ndarray
@@ -57,6 +63,13 @@ class SweepRays:
     T_ego_from_sensor: np.ndarray
     max_range: float
     key: Hashable
+    columns: tuple[int, int] | None = None
+    ego_dist: np.ndarray | None = None
+    worker: int | None = None
+
+    def __post_init__(self) -> None:
+        if self.columns is None:
+            object.__setattr__(self, "columns", (0, int(self.dirs_world.shape[0])))
 
     @property
     def n_columns(self) -> int:
@@ -107,6 +120,14 @@ class RayCaster(Protocol):
     def cast_sweep(self, rays: SweepRays) -> SweepHits:
         """All rays of a (rolling) sweep, each column against the agents at its slice's poses."""
         ...
+
+    def ego_distances(self, rays: SweepRays) -> np.ndarray:
+        """(C, M) distance along each ray of a whole sweep to the ego body (inf if never), cached."""
+        ...
+
+
+BLOCK = 32
+"""Columns per block: moving-body culling blocks and the alignment of per-thread column chunks."""
 
 
 def normalise_rows(v: np.ndarray) -> np.ndarray:

@@ -27,9 +27,16 @@ def draw_noise(n: int, std: float, rng: np.random.Generator) -> np.ndarray | Non
     """(n,) float32 range noise N(0, std²) in metres, or None when ``std`` is 0 (nothing drawn)."""
     if std <= 0:
         return None
-    out = rng.standard_normal(n, dtype=np.float32)
-    out *= np.float32(std)
-    return out
+    # Box-Muller on float32 uniforms (half the cost of the ziggurat here): two normals per pair.
+    half = (n + 1) // 2
+    u = rng.random((2, half), dtype=np.float32)
+    rho = np.sqrt(np.float32(-2.0) * np.log1p(-u[0]))  # 1 - u in (0, 1]: finite
+    rho *= np.float32(std)
+    theta = u[1] * np.float32(2.0 * np.pi)
+    out = np.empty(2 * half, np.float32)
+    np.multiply(rho, np.cos(theta), out=out[:half])
+    np.multiply(rho, np.sin(theta), out=out[half:])
+    return out[:n]
 
 
 def draw_uniform(n: int, drop: Drop, rng: np.random.Generator) -> np.ndarray | None:

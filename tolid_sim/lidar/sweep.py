@@ -19,7 +19,9 @@ ego vehicle's own body: a ray whose first hit is the ego returns nothing.
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import mujoco
@@ -33,7 +35,7 @@ from .backends import cached_backend
 from .errors import LidarError
 from .pattern import BeamPattern, pattern_of
 from .poses import poser_of
-from .rays import RayCaster, SweepRays
+from .rays import BLOCK, RayCaster, SweepRays
 
 
 @dataclass(frozen=True)
@@ -123,7 +125,7 @@ def simulate_sweep(
         raise LidarError(f"LiDAR {lidar.name!r} fires no rays")
     caster = backend if isinstance(backend, RayCaster) else cached_backend(backend, compiled, threads)
     T_el = lidar.T_ego_from_lidar() if T_ego_from_lidar is None else np.asarray(T_ego_from_lidar, float)
-    C, J, n_sub = pattern.n_columns, pattern.n_channels, pattern.n_subrays
+    C, J = pattern.n_columns, pattern.n_channels
     t_end = float(t_end)
     t_start = t_end - pattern.period
 
@@ -157,7 +159,93 @@ def simulate_sweep(
         max_range=lidar.range_m.max + 6.0 * std + 1e-3,
         key=(lidar.model_dump_json(), T_el.tobytes()),
     )
+    # Random draws cover the full (C, J) grid, so they depend neither on which rays hit nor on threads.
+    noise = realism.draw_noise(C * J, std, rng)
+    uniform = realism.draw_uniform(C * J, lidar.drop, rng)
+    ctx = _Context(compiled, lidar, pattern, T_end, noise, uniform)
+    bounds = _chunks(C, caster.threads)
+    if len(bounds) == 2:
+        parts = [_returns(ctx, caster, rays)]
+    else:
+        ego = caster.ego_distances(rays)
+        chunk_rays = [
+            dataclasses.replace(
+                rays,
+                T_world_from_sensor=T_ws[a:b],
+                dirs_sensor=dirs_s[a:b],
+                dirs_world=dirs_w[a:b],
+                column_azimuth=pattern.column_azimuth[a:b],
+                columns=(int(a), int(b)),
+                ego_dist=ego[a:b],
+                worker=i,
+            )
+            for i, (a, b) in enumerate(zip(bounds[:-1], bounds[1:], strict=True))
+        ]
+        pool = _pool(len(chunk_rays))
+        parts = list(pool.map(lambda r: _returns(ctx, caster, r), chunk_rays))
+    out = {f: np.concatenate([p[f] for p in parts]) for f in parts[0] if not f.startswith("n_")}
+    counts = {f: sum(int(p[f]) for p in parts) for f in parts[0] if f.startswith("n_")}
+    compensated = (not lidar.rolling) or lidar.motion_compensate
+    sweep = LidarSweep(
+        **out,
+        t_start=t_start,
+        t_end=t_end,
+        T_world_from_lidar_end=T_end,
+        T_world_from_lidar_columns=T_ws,
+        motion_compensated=compensated,
+        n_rays=C * J,
+        **counts,
+    )
+    if len(sweep) == 0:
+        warnings.warn(
+            f"LiDAR {lidar.name!r}: no ray returned a point at t={t_end:g} s ({sweep.n_hits} hits, "
+            f"{sweep.n_ego} on the ego, {sweep.n_out_of_range} out of range); is the sensor inside a geom?",
+            RuntimeWarning,
+            stacklevel=2,
+        )
+    return sweep
+
+
+MIN_CHUNK_COLUMNS = 4 * BLOCK
+"""A sweep is split across threads in column chunks of at least this many columns (BLOCK-aligned)."""
+
+
+def _chunks(n_columns: int, threads: int) -> np.ndarray:
+    """Column bounds of the per-thread chunks (aligned to BLOCK so moving-body knots do not change)."""
+    n = int(max(1, min(threads, n_columns // MIN_CHUNK_COLUMNS)))
+    if n == 1:
+        return np.array([0, n_columns])
+    inner = (np.round(np.arange(1, n) * n_columns / n / BLOCK) * BLOCK).astype(int)
+    return np.concatenate([[0], inner, [n_columns]])
+
+
+_POOLS: dict[int, ThreadPoolExecutor] = {}
+
+
+def _pool(n: int) -> ThreadPoolExecutor:
+    if n not in _POOLS:
+        _POOLS[n] = ThreadPoolExecutor(n, thread_name_prefix="lidar-sweep")
+    return _POOLS[n]
+
+
+@dataclass(frozen=True)
+class _Context:
+    compiled: CompiledScene
+    lidar: LidarSpec
+    pattern: BeamPattern
+    T_end: np.ndarray
+    noise: np.ndarray | None
+    uniform: np.ndarray | None
+
+
+def _returns(ctx: _Context, caster: RayCaster, rays: SweepRays) -> dict[str, np.ndarray | int]:
+    """Cast the columns of ``rays`` and turn their hits into returns (the arrays of
+    :class:`LidarSweep` for these columns, plus its counters)."""
+    lidar, pattern, compiled = ctx.lidar, ctx.pattern, ctx.compiled
     hits = caster.cast_sweep(rays)
+    k0, k1 = rays.columns
+    C, J, n_sub = k1 - k0, pattern.n_channels, pattern.n_subrays
+    T_ws, dirs_w = rays.T_world_from_sensor, rays.dirs_world
 
     # Divergence: the nearest sub-ray wins (the ego counts as a surface).
     if n_sub > 1:
@@ -169,16 +257,12 @@ def simulate_sweep(
         d, e, geom = hits.dist.reshape(-1), hits.ego_dist.reshape(-1), hits.geom.reshape(-1)
     blocked = (e < np.inf) & (e <= d)
     hit = (geom >= 0) & ~blocked
-    n_ego = int(np.count_nonzero(blocked))
 
-    # Random draws cover the full (C, J) grid, so they do not depend on which rays hit.
-    noise = realism.draw_noise(C * J, std, rng)
-    uniform = realism.draw_uniform(C * J, lidar.drop, rng)
     hit_idx = np.flatnonzero(hit)  # everything below works on the N_hit returns only
     w_hit = hit_idx if win is None else win[hit_idx]
     measured = d[hit_idx].astype(np.float32)
-    if noise is not None:
-        measured += noise[hit_idx]
+    if ctx.noise is not None:
+        measured += ctx.noise[k0 * J : k1 * J][hit_idx]
     lo, hi = lidar.range_m.min, lidar.range_m.max
     in_range = (measured >= lo) & (measured <= hi) & (measured > 0)
     g_hit = geom[hit_idx]
@@ -192,17 +276,19 @@ def simulate_sweep(
     r_model = np.maximum(measured, np.float32(0.0))
     inten = realism.unit_intensity(lidar.intensity, r_model, cos_inc, refl)
     valid_n = int(np.count_nonzero(in_range))
-    if uniform is not None:
+    if ctx.uniform is not None:
         p_keep = realism.keep_probability(
             lidar.drop, inten, r_model, cos_inc, refl, lidar.intensity.atmosphere_attenuation
         )
-        in_range &= uniform[hit_idx] < p_keep
+        in_range &= ctx.uniform[k0 * J : k1 * J][hit_idx] < p_keep
     final = np.flatnonzero(in_range)
     idx = hit_idx[final]
-    k, j = np.divmod(idx, J)
+    k = idx // J
+    j = idx - k * J
     r = measured[final]
 
     # Points along the nominal beam centres, then into the frame at t_end if asked.
+    T_end = ctx.T_end
     compensated = (not lidar.rolling) or lidar.motion_compensate
     if n_sub == 1 and lidar.rolling and compensated:
         # p_end = R_end^T (r · d_world + o_column - o_end): rows of the world directions gathered above.
@@ -211,7 +297,7 @@ def simulate_sweep(
         pts = v_fin * r[:, None] + np.take(shift, k, axis=0)
         pts = pts @ T_end[:3, :3].astype(np.float32)
     elif lidar.rolling and compensated:  # sub-rays: the beam centres, column by column
-        centre = _centre_directions(lidar, pattern)
+        centre = _centre_directions(lidar, pattern)[k0:k1]
         T_rel = (geometry.invert_transform(T_end) @ T_ws).astype(np.float32)  # column -> end frame
         r_grid = np.zeros(C * J, np.float32)
         r_grid[idx] = r
@@ -219,42 +305,29 @@ def simulate_sweep(
         grid += T_rel[:, None, :3, 3]
         pts = np.take(grid.reshape(-1, 3), idx, axis=0)
     else:
-        centre = dirs_s if n_sub == 1 else _centre_directions(lidar, pattern)
+        centre = rays.dirs_sensor if n_sub == 1 else _centre_directions(lidar, pattern)[k0:k1]
         pts = np.take(centre.reshape(-1, 3), idx, axis=0) * r[:, None]
+    k_global = k + k0
     if lidar.rolling:
-        times = pattern.column_time[k] + pattern.time_offset[j]
+        times = pattern.column_time[k_global] + pattern.time_offset[j]
     else:
         times = np.full(idx.shape[0], pattern.period)
     gi = g_hit[final]
-    sweep = LidarSweep(
-        points=np.ascontiguousarray(pts, dtype=np.float32),
-        intensity=(inten[final] * np.float32(lidar.intensity.scale)).astype(np.float32),
-        ring=j.astype(np.uint16),
-        column=k.astype(np.uint32),
-        time=times.astype(np.float64),
-        sim_class=compiled.geom_class[gi].astype(np.int16),
-        instance=compiled.geom_instance[gi].astype(np.int32),
-        geom=gi.astype(np.int32),
-        range_m=r.astype(np.float32),
-        t_start=t_start,
-        t_end=t_end,
-        T_world_from_lidar_end=T_end,
-        T_world_from_lidar_columns=T_ws,
-        motion_compensated=compensated,
-        n_rays=C * J,
-        n_hits=int(hit_idx.shape[0]),
-        n_ego=n_ego,
-        n_out_of_range=int(hit_idx.shape[0]) - valid_n,
-        n_dropped=valid_n - int(final.shape[0]),
-    )
-    if len(sweep) == 0:
-        warnings.warn(
-            f"LiDAR {lidar.name!r}: no ray returned a point at t={t_end:g} s ({sweep.n_hits} hits, "
-            f"{n_ego} on the ego, {sweep.n_out_of_range} out of range); is the sensor inside a geom?",
-            RuntimeWarning,
-            stacklevel=2,
-        )
-    return sweep
+    return {
+        "points": np.ascontiguousarray(pts, dtype=np.float32),
+        "intensity": (inten[final] * np.float32(lidar.intensity.scale)).astype(np.float32),
+        "ring": j.astype(np.uint16),
+        "column": k_global.astype(np.uint32),
+        "time": times.astype(np.float64),
+        "sim_class": compiled.geom_class[gi].astype(np.int16),
+        "instance": compiled.geom_instance[gi].astype(np.int32),
+        "geom": gi.astype(np.int32),
+        "range_m": r.astype(np.float32),
+        "n_hits": int(hit_idx.shape[0]),
+        "n_ego": int(np.count_nonzero(blocked)),
+        "n_out_of_range": int(hit_idx.shape[0]) - valid_n,
+        "n_dropped": valid_n - int(final.shape[0]),
+    }
 
 
 _DIR_CACHE: dict[tuple[str, bool], np.ndarray] = {}
