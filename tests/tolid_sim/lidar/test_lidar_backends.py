@@ -10,6 +10,7 @@ import trimesh
 from tolid_sim.errors import UserError
 from tolid_sim.lidar import (
     BackendUnavailable,
+    RayCaster,
     default_backend,
     embree_available,
     make_backend,
@@ -166,3 +167,78 @@ def test_invisible_geoms_skipped_like_mujoco() -> None:
     o, d = np.array([[0.0, 0.0, 1.0]]), np.array([[1.0, 0.0, 0.0]])
     for name in ("mujoco", "embree"):
         assert not make_backend(name, c, threads=1).cast(o, d).hit[0]
+
+
+@needs_embree
+@pytest.mark.parametrize(
+    "extra", [{"slices": 7}, {"divergence": {"horizontal_mrad": 3.0, "vertical_mrad": 1.5, "subrays": 3}}]
+)
+def test_thread_chunks_are_deterministic(street: core.CompiledScene, extra: dict) -> None:
+    slices = extra.get("slices")
+    spec_extra = {k: v for k, v in extra.items() if k != "slices"}
+    lidar = make_lidar(16, 512, elevation=(-20.0, 5.0), height=2.0, noise={"range_std_m": 0.02}, **spec_extra)
+    for name in ("embree", "mujoco"):
+        out = []
+        for threads in (1, 2):
+            b = make_backend(name, street, threads=threads)
+            rng = np.random.default_rng(11)
+            out.append(simulate_sweep(street, street.new_data(), lidar, 0.9, rng, b, slices=slices))
+        for f in ("points", "ring", "column", "geom", "intensity", "time", "range_m"):
+            np.testing.assert_array_equal(getattr(out[0], f), getattr(out[1], f), err_msg=f"{name} {f}")
+
+
+def test_parked_agents_are_seen_by_both_backends() -> None:
+    from tolid_sim.lidar.testing import AgentDef, make_scene
+
+    T = np.eye(4)
+    T[:3, 3] = (12.0, 0.0, 0.0)
+    parked = AgentDef(5, core.StaticTrajectory(T), size=(4.0, 2.0, 1.5))
+    moving = AgentDef(6, core.ConstantVelocityTrajectory((0.0, 8.0, 0.0), 0.0, 10.0), size=(4.0, 2.0, 1.5))
+    scene = make_scene([], [parked, moving], ego_size=TINY_EGO)
+    lidar = make_lidar(8, 720, elevation=(-10.0, 0.0), height=1.0)
+    names = ["mujoco"] + (["embree"] if embree_available() else [])
+    sweeps = [
+        simulate_sweep(
+            scene, scene.new_data(), lidar, 1.0, np.random.default_rng(0), make_backend(n, scene, 1)
+        )
+        for n in names
+    ]
+    for s in sweeps:
+        assert {5, 6} <= set(np.unique(s.instance).tolist())
+    if len(sweeps) == 2:
+        np.testing.assert_array_equal(sweeps[0].column, sweeps[1].column)
+        np.testing.assert_allclose(sweeps[0].range_m, sweeps[1].range_m, atol=FLOAT_TOL_M)
+
+
+def test_poser_matches_set_time(street: core.CompiledScene) -> None:
+    from tolid_sim.lidar.poses import TABLE_DT, poser_of
+
+    poser = poser_of(street)
+    data = street.new_data()
+    times = np.array([0.0, 0.3137, 1.25, 2.0001])
+    ids = np.arange(street.model.nmocap)
+    exact = poser.all(times)
+    interp = poser.pose_interp(ids, times)
+    for i, t in enumerate(times):
+        street.set_time(data, float(t))
+        np.testing.assert_allclose(exact[i, :, :3, 3], data.mocap_pos, atol=1e-12)
+        R = np.stack(
+            [
+                np.asarray(data.xmat[street.model.body(int(b)).id]).reshape(3, 3)
+                for b in np.flatnonzero(street.model.body_mocapid >= 0)
+            ]
+        )
+        np.testing.assert_allclose(
+            exact[i, street.model.body_mocapid[street.model.body_mocapid >= 0], :3, :3], R, atol=1e-9
+        )
+    # Straight-line motion interpolates exactly; the table step is what bounds curved paths.
+    np.testing.assert_allclose(interp, exact[:, :, :3, :], atol=1e-9)
+    assert TABLE_DT <= 0.005
+
+
+def test_default_and_cached_backends(street: core.CompiledScene) -> None:
+    from tolid_sim.lidar import cached_backend
+
+    a = cached_backend(None, street, threads=1)
+    assert a.name == default_backend() and cached_backend(None, street, threads=1) is a
+    assert isinstance(a, RayCaster)
