@@ -1,7 +1,8 @@
 """``tolid`` command line: one subcommand per module.
 
 A command module exposes ``add_arguments(parser)`` and ``run(args) -> int``; add a line to
-:data:`COMMANDS` to register one (modules not present are left out of the parser). A
+:data:`COMMANDS` to register one (modules not present are left out of the parser). Running a command
+imports only its own module. A
 :class:`~tolid_sim.errors.UserError` anywhere prints ``error: <one line>`` (once, from rank 0 under
 torchrun) and exits with status 2; nothing else is caught.
 """
@@ -18,10 +19,10 @@ from tolid_sim.errors import UserError
 # name -> (module, help)
 COMMANDS: dict[str, tuple[str, str]] = {
     "pretrain": ("tolid.train.pretrain_cli", "TOLiD pretraining (distillation) on sim and real corpora"),
-    "probe": ("tolid.train.probe_cli", "linear probing of a pretrained backbone"),
-    "finetune": ("tolid.train.finetune_cli", "finetune a pretrained model for segmentation"),
-    "adapt": ("tolid.train.adapt_cli", "domain adaptation between corpora"),
-    "study": ("tolid.study", "run a study of several trainings"),
+    "probe": ("tolid.downstream.probe_cli", "linear probing of a pretrained backbone"),
+    "finetune": ("tolid.downstream.finetune_cli", "finetune a pretrained model for segmentation"),
+    "adapt": ("tolid.downstream.adapt_cli", "domain adaptation between corpora"),
+    "study": ("tolid.downstream.study_cli", "run a study of several trainings"),
 }
 
 
@@ -32,13 +33,14 @@ def _available(module_name: str) -> bool:
         return False
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The parser with every available command, or only ``only`` (so one command's module is imported)."""
     parser = argparse.ArgumentParser(
         prog="tolid", description="TOLiD: LiDAR pretraining by VFM distillation."
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name, (module_name, help_text) in COMMANDS.items():
-        if not _available(module_name):
+        if (only is not None and name != only) or not _available(module_name):
             continue
         module = importlib.import_module(module_name)
         p = sub.add_parser(name, help=help_text, description=help_text)
@@ -48,7 +50,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    command = argv[0] if argv and argv[0] in COMMANDS else None
+    args = build_parser(command).parse_args(argv)
     try:
         return int(args._run(args) or 0)
     except UserError as err:

@@ -63,20 +63,36 @@ def attach_file_log(run_dir: Path) -> logging.Handler:
     return handler
 
 
+def _running_mean(values: list[float], window: int) -> list[float]:
+    """Trailing mean over up to ``window`` values."""
+    out, total = [], 0.0
+    for i, v in enumerate(values):
+        total += v
+        if i >= window:
+            total -= values[i - window]
+        out.append(total / min(i + 1, window))
+    return out
+
+
 def plot_loss_curve(
     records: list[dict[str, Any]], path: str | Path, title: str = "TOLiD pretraining"
 ) -> Path:
-    """Loss (total, CLS, patch) and learning rate against the step, saved as a small PNG."""
+    """Loss and learning rate against the step, saved as a small PNG: the per-step total loss (faint) and
+    running means (over ``max(1, n // 20)`` logged steps) of the total, CLS and patch terms."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     steps = [r["step"] for r in records]
+    window = max(1, len(records) // 20)
     fig, ax = plt.subplots(figsize=(6.0, 3.6), dpi=100)
-    for key, style in (("loss", "-"), ("loss_cls", ":"), ("loss_patch", "--")):
-        ys = [r.get(key, math.nan) for r in records]
-        ax.plot(steps, ys, style, label=key.replace("loss_", "") if key != "loss" else "total")
+    ax.plot(steps, [r.get("loss", math.nan) for r in records], "-", color="C0", alpha=0.25, lw=0.8)
+    for key, style, colour in (("loss", "-", "C0"), ("loss_cls", ":", "C1"), ("loss_patch", "--", "C2")):
+        ys = _running_mean([r.get(key, math.nan) for r in records], window)
+        name = "total" if key == "loss" else key.replace("loss_", "")
+        label = f"{name} (mean of {window})" if window > 1 else name
+        ax.plot(steps, ys, style, color=colour, label=label)
     ax.set_xlabel("step")
     ax.set_ylabel("distillation loss")
     ax.set_title(title, fontsize=10)
