@@ -1,11 +1,14 @@
 """The fast backend: Embree (embreex) on the triangulated scene, geom ids kept per triangle.
 
-Nothing is rebuilt while a sweep runs. The static geoms form one world-frame Embree scene, built once;
-each mocap body (agent) has its own scene in its body frame, and rays that may reach it are brought into
-that frame at their column's time slice (culled per column with the body's bounding sphere in the
-sensor's azimuth/elevation). The ego vehicle is rigid to the sensor: its scene lives in the ego frame and
-its result is cached per pattern and mount. embreex releases the GIL while tracing, so ``threads``
-chunks of rays are traced in parallel.
+Nothing is rebuilt or re-posed while a sweep runs. The static geoms, and the agents whose trajectory is
+static (parked), form one world-frame Embree scene built once. Every moving agent keeps its triangles in
+its own body frame, all of them in one "movers" scene where each body sits in its own cell of a grid;
+a ray that may reach a body (culled with the body's bounding sphere, per block of columns, then per
+column, then per ray) is brought into the body's frame at its column's time, clipped to the sphere and
+shifted into the body's cell, so one trace call serves every body. The ego vehicle is rigid to the
+sensor: its scene lives in the ego frame and its distances are cached per pattern and mount (and bound
+the static trace: nothing beyond the ego's roof is traced). embreex releases the GIL while tracing, so
+threads trace chunks of rays in parallel.
 """
 
 from __future__ import annotations
@@ -257,7 +260,6 @@ class EmbreeBackend:
                 movers.append(g)
         self._static = EmbreeMesh(TriMesh.concat(static_parts))
         self._movers = movers
-        self._groups = [EmbreeMesh(g.mesh) for g in movers]  # per body, for generic casts
         self._group_mocap = np.array([g.mocap_id for g in movers], dtype=np.int64)
         self._group_body = np.array([g.body_id for g in movers], dtype=np.int64)
         self._group_centre = np.array([g.centre for g in movers], dtype=np.float64).reshape(-1, 3)
@@ -299,26 +301,32 @@ class EmbreeBackend:
         dist, geom, ng = self._static.trace(origins, dirs, max_range, self._pool)
         dist = dist.astype(np.float64)
         normal = _unit(ng)
-        parts = [(self._groups[i], self._body_T[b]) for i, b in enumerate(self._group_body)]
-        if self._ego_body >= 0:
-            parts.append((self._ego, self._body_T[self._ego_body]))
-        for mesh, T in parts:
-            if mesh.empty:
-                continue
-            centre, radius = mesh.mesh.bounding_sphere()
-            c = T[:3, :3] @ centre + T[:3, 3]
-            oc = c - origins
-            t = np.einsum("ij,ij->i", oc, dirs)
-            miss2 = np.einsum("ij,ij->i", oc, oc) - t**2
-            idx = np.flatnonzero((miss2 <= radius**2 * (1 + 1e-6) + 1e-9) & (t >= -radius))
+        for g in range(len(self._movers)):  # each mover at its pose in ``data``, clipped to its sphere
+            T = self._body_T[self._group_body[g]]
+            R, t = T[:3, :3], T[:3, 3]
+            oc = (origins - t) @ R - self._group_centre[g]  # body frame, relative to the sphere centre
+            d_l = dirs @ R
+            b = _dot(oc, d_l)
+            disc = b * b - (_dot(oc, oc) - self._group_radius[g] ** 2)
+            root = np.sqrt(np.maximum(disc, 0.0))
+            t0 = np.maximum(-b - root, 0.0)
+            limit = np.minimum(np.minimum(dist, max_range) - t0, 2 * root + 1e-3)
+            idx = np.flatnonzero((disc >= 0) & (limit > 0))
             if idx.size == 0:
                 continue
+            org = oc[idx] + t0[idx, None] * d_l[idx] + self._cell[g]
+            d_h, g_h, n_h = self._mover_scene.trace(org, d_l[idx], limit[idx], self._pool)
+            hit = np.flatnonzero(g_h >= 0)
+            sel = idx[hit]
+            dist[sel], geom[sel] = t0[sel] + d_h[hit], g_h[hit]
+            normal[sel] = _unit(n_h[hit].astype(np.float64) @ R.T)
+        if self._ego_body >= 0 and not self._ego.empty:
+            T = self._body_T[self._ego_body]
             R = T[:3, :3]
-            d_l, g_l, n_l = mesh.trace((origins[idx] - T[:3, 3]) @ R, dirs[idx] @ R, max_range)
-            better = d_l < dist[idx]
-            sel = idx[better]
-            dist[sel], geom[sel] = d_l[better], g_l[better]
-            normal[sel] = _unit(n_l[better].astype(np.float64) @ R.T)
+            d_l, g_l, n_l = self._ego.trace((origins - T[:3, 3]) @ R, dirs @ R, np.minimum(dist, max_range))
+            sel = np.flatnonzero(g_l >= 0)
+            dist[sel], geom[sel] = d_l[sel], g_l[sel]
+            normal[sel] = _unit(n_l[sel].astype(np.float64) @ R.T)
         normal[geom < 0] = 0.0
         return RayHits(dist, geom, self._face(normal, dirs))
 

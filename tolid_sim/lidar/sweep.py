@@ -15,6 +15,14 @@ raw, each in the LiDAR frame at its own firing instant.
 Realism (each switchable in the spec): divergence sub-rays (nearest return wins; the point lies along
 the beam centre), Gaussian range noise, min/max range, intensity, ray drop (:mod:`.realism`), and the
 ego vehicle's own body: a ray whose first hit is the ego returns nothing.
+
+Backends. ``mujoco`` poses the agents exactly at each slice's time; ``embree`` interpolates them
+linearly between knots at most 32 columns (and, through cached pose tables, 2 ms) apart, which moves a
+body by micrometres (see ``embree_backend._knots`` and ``poses.MocapPoser.pose_interp``).
+
+Scale and threads. Everything is vectorised over rays (no per-ray Python objects). With a backend of
+several threads the columns are split into BLOCK-aligned chunks cast and post-processed in parallel;
+random numbers are drawn for the whole sweep first, so the result is identical for any thread count.
 """
 
 from __future__ import annotations
