@@ -58,7 +58,7 @@ def build_lots(recipe: Recipe, net: Network, rng: np.random.Generator, out: Dres
 
 
 def _buildings(recipe: Recipe, lot: Lot, rng: np.random.Generator, out: Dressing) -> None:
-    b, s, veg = recipe.buildings, recipe.structures, recipe.vegetation
+    b = recipe.buildings
     if b.frontage_fill <= 0:
         return
     # edges: (start corner, direction along the edge, inward normal, length)
@@ -137,7 +137,6 @@ def _buildings(recipe: Recipe, lot: Lot, rng: np.random.Generator, out: Dressing
                 _yard(recipe, lot, rng, out, start, along, inward, u, w, setback, depth, prev_back)
             prev_back = [(u + w, setback, depth)]
             u += w + gap
-    del s, veg
 
 
 def lot_z(recipe: Recipe) -> float:

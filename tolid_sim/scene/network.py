@@ -382,7 +382,7 @@ class GridNetwork(Network):
 
     # --- blocks --------------------------------------------------------------------------------------------
     def _blocks(self, rng: np.random.Generator) -> None:
-        r, g = self.recipe.roads, self.recipe.ground
+        g = self.recipe.ground
         bx = np.concatenate([[-self.ax], self.xs, [self.ax]])
         by = np.concatenate([[-self.ay], self.ys, [self.ay]])
         nx, ny = len(self.xs), len(self.ys)
@@ -439,7 +439,6 @@ class GridNetwork(Network):
                             reflectivity=refl,
                         )
                     )
-        del r
 
     def _ring(self, x0: float, x1: float, y0: float, y1: float, sides: tuple[bool, bool, bool, bool]) -> None:
         """Curbs, verges and sidewalks between the curb rectangle and the lot, without overlaps."""

@@ -292,7 +292,7 @@ class RingNetwork(Network):
 
     def structures(self, rng: np.random.Generator, dressing: Any) -> None:
         """Guard rails along the outer shoulders, noise walls, median lights and roadside signs."""
-        r, s = self.recipe.roads, self.recipe.structures
+        s = self.recipe.structures
         X, Y, R, hw = self.X, self.Y, self.R, self.hw
         metal = dict(material="metal", rgba=shapes.rgba((170, 172, 175)), reflectivity=0.55)
         if s.guard_rail:
@@ -371,7 +371,6 @@ class RingNetwork(Network):
                     shapes.traffic_sign(rng), float(q[0]), float(q[1]), HIDDEN_Z, float(h) + math.pi
                 )
                 dressing.occupancy.add(float(q[0]), float(q[1]), 0.5, 0.5)
-        del r
 
     def barrier_segments(self, length: float = 20.0) -> list[tuple[float, float, float, float]]:
         """Median barrier pieces (x, y, yaw, length) along the centre line, when the recipe asks."""
