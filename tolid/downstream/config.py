@@ -1,0 +1,122 @@
+"""Downstream settings: optimisation of probes, finetuning and adaptation heads, and the deployment geometry.
+
+Two presets mirror the pretraining ones: ``tiny`` (CPU, tests, the study) and ``paper`` (the ScaLR
+protocol: AdamW lr 1e-3, weight decay 3e-3, 20 epochs with 2 of warmup, batch 8, CE + Lovász). Any field
+can be overridden with ``key=value`` on the command line (values parsed as YAML).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any
+
+import yaml
+
+from tolid_sim.errors import UserError
+
+__all__ = ["DownstreamConfig", "DOWNSTREAM_PRESETS", "downstream_config"]
+
+
+@dataclass(frozen=True)
+class DownstreamConfig:
+    """One supervised downstream training (probe, finetune or adapt).
+
+    Attributes:
+        epochs: passes over the labelled split.
+        batch_size: samples per optimiser step (their points are concatenated).
+        lr, min_lr: AdamW peak and final learning rate (linear warmup, cosine decay).
+        warmup_epochs: warmup length in epochs (may be fractional; at most half of the run).
+        weight_decay: AdamW weight decay.
+        lovasz_weight: weight of the Lovász-softmax term next to cross-entropy.
+        max_points: training cap on voxelised points per sample (nearest a random point); None = all.
+            Evaluation always uses every point.
+        augment: rotate / flip / scale the training points (recomputes the frozen features every epoch);
+            off, frozen-backbone features are computed once and cached (``cache_features``).
+        cache_features: keep frozen features in memory between epochs (only without augmentation).
+        backbone_lr_scale: finetuning learning rate of the pretrained parameters relative to ``lr``.
+        mlp_hidden: hidden width of the domain-adaptation MLP head (0: the feature width).
+        seed: data order, head initialisation.
+        threads: torch CPU threads (None: torch's default). The tiny preset uses 1: its layers are so small
+            that a second thread mostly adds synchronisation, which is ruinous on a shared CPU.
+        log_every: steps between log lines.
+    """
+
+    epochs: int = 20
+    batch_size: int = 8
+    lr: float = 1e-3
+    min_lr: float = 1e-6
+    warmup_epochs: float = 2.0
+    weight_decay: float = 3e-3
+    lovasz_weight: float = 1.0
+    max_points: int | None = 20000
+    augment: bool = True
+    cache_features: bool = False
+    backbone_lr_scale: float = 0.1
+    mlp_hidden: int = 0
+    seed: int = 0
+    threads: int | None = None
+    log_every: int = 10
+
+    def validate(self) -> DownstreamConfig:
+        checks = [
+            (self.epochs >= 1, "epochs must be >= 1"),
+            (self.batch_size >= 1, "batch_size must be >= 1"),
+            (self.lr > 0 and self.min_lr >= 0 and self.min_lr <= self.lr, "need 0 <= min_lr <= lr, lr > 0"),
+            (self.warmup_epochs >= 0, "warmup_epochs must be >= 0"),
+            (self.weight_decay >= 0 and self.lovasz_weight >= 0, "weights must be >= 0"),
+            (self.max_points is None or self.max_points > 0, "max_points must be positive or null"),
+            (self.backbone_lr_scale > 0, "backbone_lr_scale must be positive"),
+            (self.mlp_hidden >= 0, "mlp_hidden must be >= 0"),
+        ]
+        for ok, msg in checks:
+            if not ok:
+                raise UserError(f"downstream config: {msg}")
+        return self
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+DOWNSTREAM_PRESETS: dict[str, DownstreamConfig] = {
+    "paper": DownstreamConfig(),
+    "tiny": DownstreamConfig(
+        epochs=8,
+        batch_size=2,
+        lr=1e-2,
+        warmup_epochs=1.0,
+        max_points=4000,
+        augment=False,
+        cache_features=True,
+        threads=1,
+        log_every=20,
+    ),
+}
+
+
+def downstream_config(preset: str = "tiny", overrides: list[str] | None = None) -> DownstreamConfig:
+    """A preset with ``key=value`` overrides applied (one-line UserError on unknown keys or bad values)."""
+    if preset not in DOWNSTREAM_PRESETS:
+        raise UserError(f"unknown downstream preset {preset!r}; choose {', '.join(DOWNSTREAM_PRESETS)}")
+    cfg = DOWNSTREAM_PRESETS[preset]
+    known = {f.name: f for f in dataclasses.fields(DownstreamConfig)}
+    changes: dict[str, Any] = {}
+    for text in overrides or []:
+        key, eq, value = text.partition("=")
+        if not eq or key not in known:
+            raise UserError(f"override {text!r}: expected key=value with key one of {', '.join(known)}")
+        try:
+            parsed = yaml.safe_load(value) if value.strip() else None
+        except yaml.YAMLError:
+            raise UserError(f"override {text!r}: cannot parse the value") from None
+        default = getattr(cfg, key)
+        if isinstance(default, bool) and not isinstance(parsed, bool):
+            raise UserError(f"override {text!r}: expected true or false")
+        if isinstance(default, int | float) and not isinstance(default, bool):
+            if not isinstance(parsed, int | float) or isinstance(parsed, bool):
+                if not (parsed is None and key in ("max_points", "threads")):
+                    raise UserError(f"override {text!r}: expected a number")
+            elif isinstance(default, int) and key != "warmup_epochs" and isinstance(parsed, float):
+                raise UserError(f"override {text!r}: expected an integer")
+        changes[key] = parsed
+    return dataclasses.replace(cfg, **changes).validate()

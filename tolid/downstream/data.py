@@ -1,0 +1,240 @@
+"""LiDAR-only labelled samples for the deployment model, with a fixed dataset-level camera rig.
+
+The deployment model needs camera *geometry*, not images: every sample is paired with every camera of a
+fixed rig (the paper's "Fixed-Camera Systems"; default the nuScenes 6-camera rig), so any LiDAR corpus can
+be probed, finetuned and adapted, whatever its own cameras. The per-sample processing reuses the
+pretraining pipeline's pieces (:func:`~tolid.data.voxel.voxelize`, :func:`~tolid.data.pairing.pair_view`,
+:class:`~tolid.data.calib.FixedRig`, :func:`~tolid.data.collate.collate`):
+
+1. read the sweep; map its raw labels to the class set (``IGNORE_INDEX`` elsewhere);
+2. optionally augment (training), voxelise at ``voxel_size`` (first point per voxel without augmentation),
+   optionally cap the voxels (training only);
+3. features ``(intensity standardised per corpus, x, y, z, range)``, kNN graph;
+4. project into every rig view (``all`` views, images never loaded).
+
+Unlike pretraining, a sample is never replaced: evaluation covers every sample of the split, and a
+sample no view sees simply has no lifted tokens (zeros).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from tolid.data.augment import AugmentParams, apply_augmentation, camera_from_augmented, sample_augmentation
+from tolid.data.calib import FixedRig
+from tolid.data.corpus import DEFAULT_CLASS_SET, CorpusSpec, intensity_stats
+from tolid.data.pairing import pair_view
+from tolid.data.voxel import nearest_point_cap, voxelize
+from tolid.models.waffleiron import knn_indices
+from tolid_sim.classes import CLASS_SETS, IGNORE_INDEX, label_map
+from tolid_sim.errors import UserError
+from tolid_sim.formats import open_corpus
+
+from .backbone import Geometry
+
+__all__ = ["LabelledCorpus", "open_labelled", "DEFAULT_RIG"]
+
+DEFAULT_RIG = "nuscenes"
+"""The paper's standard downstream rig (the dominant nuScenes 6-camera configuration)."""
+
+
+class LabelledCorpus:
+    """A labelled corpus prepared for the deployment model.
+
+    Attributes:
+        spec: the corpus argument.
+        reader: the format reader.
+        class_set: training class set; ``class_names`` its names, ``num_classes`` their number.
+        rig: the fixed camera rig every sample is paired with.
+        geometry: voxel size, kNN, token grid, depth threshold and crop mode of the backbone.
+        intensity: ``(mean, std)`` of the corpus' intensities (standardisation).
+        indices: the sample indices of the split (default all).
+    """
+
+    def __init__(
+        self,
+        spec: CorpusSpec,
+        reader: Any,
+        class_set: str,
+        rig: FixedRig,
+        geometry: Geometry,
+        intensity: tuple[float, float],
+        indices: list[int] | None = None,
+    ) -> None:
+        self.spec, self.reader, self.class_set, self.rig, self.geometry = (
+            spec,
+            reader,
+            class_set,
+            rig,
+            geometry,
+        )
+        self.intensity = (float(intensity[0]), float(intensity[1]))
+        self.lut = label_map(reader.label_space, class_set)
+        self.indices = list(range(len(reader))) if indices is None else list(indices)
+
+    @property
+    def class_names(self) -> tuple[str, ...]:
+        return CLASS_SETS[self.class_set]
+
+    @property
+    def num_classes(self) -> int:
+        return len(self.class_names)
+
+    @property
+    def label(self) -> str:
+        return self.spec.label
+
+    def __len__(self) -> int:
+        return len(self.indices)
+
+    def subset(self, indices: list[int]) -> LabelledCorpus:
+        """The same corpus restricted to the reader sample ``indices``."""
+        return LabelledCorpus(
+            self.spec, self.reader, self.class_set, self.rig, self.geometry, self.intensity, indices
+        )
+
+    def tokens(self) -> list[str]:
+        """Sample tokens of the split, without reading points."""
+        return [self.reader.sample(i, load_points=False).token for i in self.indices]
+
+    def item(
+        self,
+        pos: int,
+        rng: np.random.Generator | None = None,
+        augment: AugmentParams | None = None,
+        max_points: int | None = None,
+    ) -> dict[str, Any]:
+        """Sample ``self.indices[pos]`` as a :func:`tolid.data.collate.collate` item.
+
+        ``rng`` drives augmentation, the voxel representative and the cap; None (evaluation) keeps the
+        first point of each voxel and every voxel. Keys: ``coords (M, 3)``, ``feats (M, 5)``,
+        ``knn (M, k)``, ``labels (M,)`` (voxel labels), ``point_labels (N,)`` (full resolution),
+        ``inverse (N,)`` (voxel row of each original point; -1 where capped away), ``keep``, ``views``.
+        """
+        g = self.geometry
+        index = self.indices[pos]
+        sample = self.reader.sample(index)
+        lidar = sample.lidar
+        if lidar.points is None or len(lidar.points) == 0:
+            raise UserError(f"{self.spec.root}: sample {sample.token} has no LiDAR points")
+        if lidar.labels is None:
+            raise UserError(f"{self.spec.root}: sample {sample.token} has no point labels")
+        A = sample_augmentation(rng, augment) if (augment is not None and rng is not None) else np.eye(4)
+        points = apply_augmentation(A, lidar.points)
+        keep, inverse = voxelize(points, g.voxel_size, rng)
+        if max_points is not None and rng is not None:
+            cap = nearest_point_cap(points[keep], max_points, rng)
+            if cap is not None:
+                remap = np.full(len(keep), -1, dtype=np.int64)
+                remap[cap] = np.arange(len(cap))
+                keep, inverse = keep[cap], remap[inverse]
+        xyz = np.ascontiguousarray(points[keep], dtype=np.float32)
+        mean, std = self.intensity
+        inten = (np.asarray(lidar.intensity, np.float32)[keep] - mean) / std
+        feats = np.concatenate([inten[:, None], xyz, np.linalg.norm(xyz, axis=1, keepdims=True)], axis=1)
+        point_labels = self.lut[np.asarray(lidar.labels, dtype=np.int64)].astype(np.int64)
+        if len(xyz) <= g.knn_k:
+            raise UserError(
+                f"{self.spec.root}: sample {sample.token} has {len(xyz)} voxels, too few for the "
+                f"k={g.knn_k} neighbourhood graph"
+            )
+        knn = knn_indices(xyz, g.knn_k).numpy()
+        views = []
+        for calib in self.rig.views(sample):
+            view = pair_view(
+                xyz,
+                calib,
+                camera_from_augmented(calib.T_cam_from_lidar, A),
+                g.img_size,
+                g.patch_size,
+                g.crop,
+                g.min_depth,
+                g.min_crop,
+                load_image=False,
+            )
+            if view is not None and len(view.point_idx):
+                views.append(view)
+        return {
+            "token": sample.token,
+            "sample_index": index,
+            "coords": xyz,
+            "feats": feats.astype(np.float32),
+            "knn": knn.astype(np.int64),
+            "keep": keep,
+            "inverse": inverse,
+            "labels": point_labels[keep],
+            "point_labels": point_labels,
+            "T_aug_from_lidar": A,
+            "views": views,
+        }
+
+    def count_labelled(self, max_samples: int | None = None) -> int:
+        """Labelled points (class-set labels != ignore) over the split, or over ``max_samples`` samples
+        spread evenly across it."""
+        picks = range(len(self.indices))
+        if max_samples is not None and len(self.indices) > max_samples:
+            picks = np.unique(np.linspace(0, len(self.indices) - 1, max_samples).round().astype(int))
+        total = 0
+        for pos in picks:
+            labels = self.reader.sample(self.indices[int(pos)]).lidar.labels
+            if labels is not None:
+                total += int((self.lut[np.asarray(labels, dtype=np.int64)] != IGNORE_INDEX).sum())
+        return total
+
+
+def _rig(name: str, reader: Any, root: str) -> FixedRig:
+    if name == "dominant":
+        if not getattr(reader, "camera_channels", None):
+            raise UserError(f"{root}: rig=dominant needs a corpus with cameras; name a rig preset or YAML")
+        return FixedRig.dominant(reader)
+    return FixedRig.from_spec(name)
+
+
+def open_labelled(
+    text_or_spec: str | CorpusSpec,
+    geometry: Geometry,
+    class_set: str | None = None,
+    rig: str | None = None,
+    *,
+    what: str = "corpus",
+    check_labels: bool = True,
+    stat_samples: int = 8,
+) -> LabelledCorpus:
+    """Open a labelled corpus (``kind:DIR[,rig=R][,class_set=S][,name=N]`` or a spec) with checks.
+
+    Class set: ``class_set`` if given, else the spec's, else the corpus' own (nuscenes16 /
+    semantickitti19). Rig: the spec's ``rig=`` if given, else ``rig``, else the nuScenes rig. One-line
+    UserErrors: unreadable or empty corpus, no labels, a class set the corpus cannot map, no labelled
+    point (checked on up to 64 samples spread over the split).
+    """
+    spec = CorpusSpec.parse(text_or_spec) if isinstance(text_or_spec, str) else text_or_spec
+    try:
+        reader = open_corpus(spec.kind, spec.root)
+    except UserError as err:
+        raise UserError(f"{what} {spec.kind}:{spec.root}: {err}") from None
+    except (OSError, ValueError, KeyError, TypeError) as err:
+        raise UserError(
+            f"{what} {spec.root}: cannot read the {spec.kind} corpus ({type(err).__name__}: {err})"
+        ) from None
+    if len(reader) == 0:
+        raise UserError(f"{what} {spec.root}: the {spec.kind} corpus is empty (no samples)")
+    if not getattr(reader, "has_labels", False):
+        raise UserError(f"{what} {spec.root}: the corpus has no point labels (lidarseg / labels folder)")
+    chosen = class_set or spec.class_set or DEFAULT_CLASS_SET[reader.label_space]
+    if chosen not in CLASS_SETS:
+        raise UserError(f"class set {chosen!r}: expected one of {', '.join(CLASS_SETS)}")
+    try:
+        label_map(reader.label_space, chosen)
+    except ValueError as err:
+        raise UserError(f"{what} {spec.root}: {err}") from None
+    rig_obj = _rig(spec.rig or rig or DEFAULT_RIG, reader, spec.root)
+    corpus = LabelledCorpus(spec, reader, chosen, rig_obj, geometry, intensity_stats(reader, stat_samples))
+    if check_labels and corpus.count_labelled(64) == 0:
+        raise UserError(
+            f"{what} {Path(spec.root)}: no point carries a {chosen} class (all labels map to ignore); "
+            "choose another --classes or check the labels"
+        )
+    return corpus

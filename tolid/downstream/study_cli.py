@@ -1,0 +1,90 @@
+"""``tolid study``: the controlled cross-sensor study (generate, pretrain, probe matrix, report).
+
+    tolid study --rig nuscenes --rig semantickitti --rig pandasetgt --scene urban --out STUDY
+                [--config tiny|paper] [--train-scenes N] [--val-scenes N] [--frames N] [--mix all|RIG+RIG ...]
+                [--seed S] [--workers W]
+
+The work is in :mod:`tolid.downstream.study`; this module is the command registered in :mod:`tolid.cli`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+
+__all__ = ["add_arguments", "run"]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from tolid.downstream.study import STUDY_PRESETS
+
+    parser.add_argument(
+        "--rig",
+        action="append",
+        default=None,
+        metavar="PRESET|YAML",
+        help="a rig (repeat); default: nuscenes, semantickitti, pandasetgt",
+    )
+    parser.add_argument("--scene", default="urban", help="scene recipe preset or YAML (default urban)")
+    parser.add_argument("--out", required=True, metavar="STUDY", help="study folder (corpora, runs, report)")
+    parser.add_argument(
+        "--config",
+        default="tiny",
+        choices=sorted(STUDY_PRESETS),
+        help="study size: tiny (CPU, minutes) or paper (default tiny)",
+    )
+    parser.add_argument("--train-scenes", type=int, default=None, help="train scenes (preset default)")
+    parser.add_argument("--val-scenes", type=int, default=None, help="held-out val scenes (preset default)")
+    parser.add_argument("--frames", type=int, default=None, help="frames per scene (preset default)")
+    parser.add_argument(
+        "--mix",
+        action="append",
+        default=None,
+        metavar="all|RIG+RIG",
+        help="a pretraining mix (repeat); default: one mix of every rig",
+    )
+    parser.add_argument("--classes", default=None, help="class set of the probes (default nuscenes16)")
+    parser.add_argument("--seed", type=int, default=None)
+    parser.add_argument("--workers", type=int, default=None, help="generator worker processes")
+    parser.add_argument(
+        "--pretrain-set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="extra pretraining override, e.g. max_steps=50 (repeat)",
+    )
+    parser.add_argument(
+        "--probe-set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="extra probe override, e.g. epochs=5 (repeat)",
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    from tolid.downstream.cli_common import setup_logging
+    from tolid.downstream.study import STUDY_PRESETS, command_line, parse_mix, run_study
+    from tolid.downstream.study import _rig_names as rig_names
+
+    setup_logging()
+    s = STUDY_PRESETS[args.config]
+    changes: dict = {}
+    if args.rig:
+        changes["rigs"] = tuple(args.rig)
+    for key in ("scene", "train_scenes", "val_scenes", "frames", "classes", "seed", "workers"):
+        value = getattr(args, key)
+        if value is not None:
+            changes[key] = value
+    s = dataclasses.replace(s, **changes)
+    if args.mix:
+        names = rig_names(s.rigs)
+        s = dataclasses.replace(s, mixes=tuple(parse_mix(m, names) for m in args.mix))
+    s = dataclasses.replace(
+        s,
+        pretrain_overrides=s.pretrain_overrides + tuple(args.pretrain_set),
+        probe_overrides=s.probe_overrides + tuple(args.probe_set),
+    )
+    result = run_study(s, args.out, command_line())
+    print((result.out / "report.md").read_text())
+    return 0
