@@ -14,6 +14,7 @@ CUDA. Without ``--data`` a small synthetic corpus is written to a temporary fold
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import os
 import resource
@@ -66,18 +67,20 @@ def _phase(args: argparse.Namespace) -> dict[str, float]:
         model, teacher, _ = build_models(cfg.tolid_config())
         trainer = Pretrainer(cfg, model, teacher, env, max(total, 2))
 
-    def batches():
-        while True:
-            for epoch in range(10**9):
-                sampler.set_epoch(epoch)
-                yield from loader
+    def batches(loader):
+        for epoch in range(10**9):
+            sampler.set_epoch(epoch)
+            yield from loader
 
-    loader = build_loader(cfg, dataset, sampler, env)
-    source = batches()
-    if args.phase == "model":
+    if args.phase == "model":  # batches collated beforehand, in this process
+        loader = build_loader(cfg.model_copy(update={"data": cfg.data.model_copy(update={"num_workers": 0})}),
+                              dataset, sampler, env)  # fmt: skip
+        source = batches(loader)
         cached = [next(source) for _ in range(min(total, 4))]
-        del loader, source
         source = (cached[i % len(cached)] for i in range(10**9))
+    else:
+        loader = build_loader(cfg, dataset, sampler, env)
+        source = batches(loader)
     set_up = _rss_mib()
     if cuda:
         torch.cuda.synchronize()
@@ -97,6 +100,10 @@ def _phase(args: argparse.Namespace) -> dict[str, float]:
     if cuda:
         torch.cuda.synchronize()
     dt = time.perf_counter() - t0
+    source.close()  # stops the loader's workers: their peak memory is counted once they are reaped
+    del source
+    loader = None  # noqa: F841 - the DataLoader holds its persistent workers
+    gc.collect()
     return {
         "samples_per_s": args.steps * cfg.batch_size / dt,
         "ms_per_step": 1000 * dt / args.steps,
