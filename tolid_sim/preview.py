@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -30,7 +31,7 @@ if TYPE_CHECKING:
     from .spec import RigSpec
 
 CLASS_COLORS = np.array([c.color for c in SIM_CLASSES], dtype=np.uint8)  # (n_classes, 3) RGB
-DEPTH_MAX_M = 60.0
+DEPTH_MAX_M = 80.0
 TILE_W = 400
 """Width (px) of one image on the summary sheet."""
 
@@ -128,7 +129,7 @@ def bev_image(
     ax = fig.add_axes((0, 0, 1, 1))
     cols = CLASS_COLORS[np.clip(point_class, 0, len(CLASS_COLORS) - 1)] / 255.0
     # image up = ego +x (forward), image left = ego +y (left)
-    ax.scatter(-points_ego[:, 1], points_ego[:, 0], s=2.0, c=cols, marker=".", linewidths=0)
+    ax.scatter(-points_ego[:, 1], points_ego[:, 0], s=4.0, c=cols, marker=".", linewidths=0)
     e = rig.ego
     box_x = np.array([-e.rear_overhang, e.length - e.rear_overhang])
     ax.add_patch(plt.Rectangle((-e.width / 2, box_x[0]), e.width, e.length, fill=False, ec="white", lw=1.2))
@@ -174,39 +175,70 @@ def _fit(img: np.ndarray, width: int) -> np.ndarray:
     return np.asarray(Image.fromarray(img).resize((width, h), Image.Resampling.LANCZOS))
 
 
-def camera_panels(
-    frame: CameraFrame, points_world: np.ndarray, point_class: np.ndarray
-) -> dict[str, np.ndarray]:
-    """The four full-size images of one camera: points by depth, points by class, depth, segmentation."""
+@dataclass
+class CameraPanels:
+    """What the preview shows of one camera: its RGB image and the visible LiDAR points on it, far
+    first (``uv (N, 2)`` pixels, ``depth_rgb`` / ``class_rgb`` (N, 3) uint8), plus the colour-coded
+    depth and segmentation images (H, W, 3)."""
+
+    rgb: np.ndarray
+    uv: np.ndarray
+    depth_rgb: np.ndarray
+    class_rgb: np.ndarray
+    depth: np.ndarray
+    seg: np.ndarray
+
+    def images(self, scale: float = 1.0, radius: int | None = None) -> dict[str, np.ndarray]:
+        """The four images, resized by ``scale`` (points redrawn at that scale, not resampled)."""
+        rgb, depth, seg, uv = self.rgb, self.depth, self.seg, self.uv
+        if scale != 1.0:
+            width = max(1, round(rgb.shape[1] * scale))
+            rgb, depth, seg = (_fit(a, width) for a in (rgb, depth, seg))
+            s = width / self.rgb.shape[1]
+            uv = (uv + 0.5) * s - 0.5
+        r = max(1, round(rgb.shape[1] / 640)) if radius is None else radius
+        return {
+            "points_depth": draw_points(rgb, uv, self.depth_rgb, r),
+            "points_class": draw_points(rgb, uv, self.class_rgb, r),
+            "depth": depth,
+            "seg": seg,
+        }
+
+
+def camera_panels(frame: CameraFrame, points_world: np.ndarray, point_class: np.ndarray) -> CameraPanels:
+    """Project (N, 3) world points into ``frame`` (rendered with rgb, depth and segmentation)."""
     assert frame.rgb is not None and frame.depth is not None and frame.sim_class is not None
     W, H = frame.rgb.shape[1], frame.rgb.shape[0]
     proj = geometry.project_points(
         points_world, frame.K, (W, H), geometry.invert_transform(frame.T_world_from_cam)
     )
     vis = np.nonzero(proj.visible)[0]
-    vis = vis[np.argsort(-proj.depth[vis])]  # far first: near points stay on top
-    uv = proj.uv[vis]
-    radius = max(1, round(W / 640))
-    return {
-        "points_depth": draw_points(frame.rgb, uv, depth_colors(proj.depth[vis]), radius),
-        "points_class": draw_points(frame.rgb, uv, CLASS_COLORS[point_class[vis]], radius),
-        "depth": depth_image_rgb(frame.depth),
-        "seg": class_image_rgb(frame.sim_class),
-    }
+    vis = vis[np.argsort(-proj.depth[vis], kind="stable")]  # far first: near points stay on top
+    cls = np.clip(point_class[vis], 0, len(CLASS_COLORS) - 1)
+    return CameraPanels(
+        rgb=frame.rgb,
+        uv=proj.uv[vis],
+        depth_rgb=depth_colors(proj.depth[vis]),
+        class_rgb=CLASS_COLORS[cls],
+        depth=depth_image_rgb(frame.depth),
+        seg=class_image_rgb(frame.sim_class),
+    )
 
 
-def summary_sheet(
-    panels: dict[str, dict[str, np.ndarray]], bev: np.ndarray, tile_w: int = TILE_W
-) -> np.ndarray:
-    """One image: a row per camera (points by depth, points by class, depth, segmentation) beside
-    the bird's-eye view."""
+def summary_sheet(panels: dict[str, CameraPanels], bev: np.ndarray, tile_w: int = TILE_W) -> np.ndarray:
+    """One image: a row per camera (points by depth, points by class, depth, segmentation), each tile
+    ``tile_w`` wide with the points redrawn at tile scale (a 2 × 2 block of tiles twice as wide for
+    rigs of one or two cameras), beside the bird's-eye view."""
+    few = len(panels) <= 2  # one or two cameras: a 2 × 2 block each, twice as large
+    width = 2 * tile_w if few else tile_w
     rows = []
     for name, p in panels.items():
-        tiles = [
-            _label(_fit(p[k], tile_w), f"{name} {k}")
-            for k in ("points_depth", "points_class", "depth", "seg")
-        ]
-        rows.append(np.concatenate(tiles, axis=1))
+        imgs = p.images(scale=width / p.rgb.shape[1], radius=1)
+        tiles = [_label(imgs[k], f"{name} {k}") for k in ("points_depth", "points_class", "depth", "seg")]
+        if few:
+            rows.append(np.concatenate([np.concatenate(tiles[:2], 1), np.concatenate(tiles[2:], 1)], 0))
+        else:
+            rows.append(np.concatenate(tiles, axis=1))
     grid = np.concatenate(rows, axis=0) if rows else np.zeros((10, 4 * tile_w, 3), np.uint8)
     side = _fit(bev, max(grid.shape[0], 400))  # square, as tall as the camera grid
     h = max(grid.shape[0], side.shape[0])
@@ -225,7 +257,7 @@ def save_png_under(img: np.ndarray, path: Path, max_kb: int) -> tuple[int, int]:
     while True:
         q = im.quantize(colors=256, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
         q.save(path, optimize=True)
-        if path.stat().st_size <= max_kb * 1024 or im.width < 300:
+        if path.stat().st_size <= max_kb * 1000 or im.width < 300:
             return im.width, im.height
         im = im.resize((int(im.width * 0.85), int(im.height * 0.85)), Image.Resampling.LANCZOS)
 
@@ -271,7 +303,7 @@ def preview(
     pts_world = sweep.points_world()
     cls = sweep.sim_class.astype(np.int64)
     times = camera_trigger_times(rig, t) if camera_time == "trigger" else {c.name: t for c in rig.cameras}
-    panels: dict[str, dict[str, np.ndarray]] = {}
+    panels: dict[str, CameraPanels] = {}
     stats: dict[str, Any] = {}
     written = []
     from PIL import Image
@@ -281,7 +313,7 @@ def preview(
             frame = rr.render(data, cam.name, times[cam.name])
             p = camera_panels(frame, pts_world, cls)
             panels[cam.name] = p
-            for k, img in p.items():
+            for k, img in p.images().items():
                 path = out / f"{cam.name}_{k}.png"
                 Image.fromarray(img).save(path)
                 written.append(path)

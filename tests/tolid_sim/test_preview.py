@@ -67,7 +67,7 @@ def test_preview_writes_images_and_consistency(tmp_path):
     sheet = res["sheet"]
     small = tmp_path / "sheet.png"
     w, h = preview.save_png_under(sheet, small, max_kb=60)
-    assert small.stat().st_size <= 60 * 1024 or w < 300
+    assert small.stat().st_size <= 60_000 or w < 300
     # the points drawn on the image are where the LiDAR says: at least some class colours appear
     pc = np.asarray(Image.open(tmp_path / "CAM_FRONT_points_class.png"))
     road = np.array(preview.CLASS_COLORS[SIM_INDEX["road"]])
@@ -96,5 +96,5 @@ def test_cli_preview_urban(tmp_path, capsys):
     assert rc == 0
     out = capsys.readouterr().out
     assert "CAM2" in out and "class" in out
-    assert summary.stat().st_size <= 150 * 1024
+    assert summary.stat().st_size <= 150_000
     assert (tmp_path / "out" / "CAM2_points_depth.png").exists()
