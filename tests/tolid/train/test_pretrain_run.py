@@ -80,3 +80,12 @@ def test_resume_equals_uninterrupted(corpus: Path, tmp_path: Path) -> None:
     b = read_jsonl(tmp_path / "split" / "log.jsonl")
     assert [r["step"] for r in b] == [1, 2, 3, 4, 5]
     assert [r["loss"] for r in a] == [r["loss"] for r in b]
+
+
+@pytest.mark.parametrize("precision", ["bf16", "fp16"])
+def test_autocast_paths_run(corpus: Path, tmp_path: Path, precision: str) -> None:
+    """The GPU precisions run end to end (here through CPU autocast; fp16 with the gradient scaler)."""
+    result = pretrain(_cfg(corpus, "max_steps=2", f"precision={precision}"), tmp_path / precision)
+    assert result.step == 2 and all(0 < r["loss"] < 10 for r in result.records)
+    state = load_checkpoint(result.checkpoint)
+    assert bool(state["scaler"]) == (precision == "fp16")
