@@ -20,6 +20,7 @@ import queue
 import shutil
 import sys
 import time
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -48,8 +49,9 @@ class Job:
     """Everything that determines a corpus (the manifest header) plus how to run it."""
 
     rigs: tuple[dict, ...]  # RigSpec dicts, in command-line order
-    recipe: dict  # Recipe dict
+    recipe: dict  # Recipe dict (its digest names the corpus)
     recipe_name: str
+    recipe_base_dir: str  # folder the recipe's asset paths are relative to
     n_scenes: int
     n_frames: int
     seed: int
@@ -183,9 +185,8 @@ def run_unit(job: Job, out: str, scene_index: int, frames: list[int]) -> UnitRes
     timings: dict[str, float] = {"scene": 0.0, "raycast": 0.0, "render": 0.0}
     tic = time.perf_counter()
     duration = job.frame_time(max(frames)) + 1.0
-    scene = build_scene(
-        Recipe.model_validate(job.recipe), seed=job.scene_seed(scene_index), duration=duration
-    )
+    recipe = Recipe.model_validate({**job.recipe, "base_dir": job.recipe_base_dir})
+    scene = build_scene(recipe, seed=job.scene_seed(scene_index), duration=duration)
     scene.name = job.scene_name(scene_index)
     select_gl_backend()
     per_rig = []
@@ -390,7 +391,7 @@ def generate(job: Job, out: Path, workers: int = 1, progress: bool = True) -> di
                             break
                     for fut in done:
                         results.append(fut.result())
-    except cf.process.BrokenProcessPool:
+    except BrokenProcessPool:
         raise GenerateError(
             "a worker process died (out of memory or killed); the finished frames are kept — rerun the same "
             "command to resume"
@@ -469,6 +470,7 @@ def make_job(
     return Job(
         rigs=tuple(s.to_dict() for s in specs),
         recipe=rec.model_dump(mode="json"),
+        recipe_base_dir=rec.base_dir,
         recipe_name=Path(recipe).stem if recipe.endswith((".yaml", ".yml")) else recipe,
         n_scenes=n_scenes,
         n_frames=n_frames,
