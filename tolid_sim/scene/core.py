@@ -125,6 +125,7 @@ class CompiledScene:
             raise ValueError(f"scene has no body named {EGO_BODY!r}")
         self._mocap: list[tuple[int, Trajectory]] = [(self._mocap_id(EGO_BODY), scene.ego_trajectory)]
         self._mocap += [(self._mocap_id(a.body_name), a.trajectory) for a in scene.agents]
+        self._mocap_ids = np.array([i for i, _ in self._mocap], dtype=np.int64)
         body_mocap = model.body_mocapid
         self.geom_moving = body_mocap[model.geom_bodyid] >= 0  # (ngeom,) geoms on mocap bodies
 
@@ -141,10 +142,10 @@ class CompiledScene:
 
     def set_time(self, data: mujoco.MjData, t: float) -> None:
         """Pose every mocap body at time ``t`` and run forward kinematics (geom_xpos / xmat, cameras)."""
-        for mocap_id, traj in self._mocap:
-            T = traj.pose(t)
-            data.mocap_pos[mocap_id] = T[:3, 3]
-            data.mocap_quat[mocap_id] = geometry.matrix_to_quat(T[:3, :3])
+        ids = self._mocap_ids
+        poses = np.stack([traj.pose(t) for _, traj in self._mocap])  # (n_mocap, 4, 4)
+        data.mocap_pos[ids] = poses[:, :3, 3]
+        data.mocap_quat[ids] = geometry.matrix_to_quat(poses[:, :3, :3])  # one batched conversion
         data.time = t
         mujoco.mj_kinematics(self.model, data)
         mujoco.mj_camlight(self.model, data)
