@@ -5,8 +5,10 @@
 For every LiDAR of every sensor preset, on the ``urban`` scene (a synthetic street when the scene
 builder is not available), one run measures, single-threaded and with every core:
 
-- ``raw``: ``embreex`` ``EmbreeScene.run(..., output=1)`` on one scene of all the scene's triangles
-  (posed at t_end, the ego included), casting exactly the sweep's rays (arrays prepared beforehand);
+- ``raw``: ``embreex`` ``EmbreeScene().run(..., output=1)`` (embreex's defaults: robust traversal) on
+  one scene of all the scene's triangles (posed at t_end, the ego included), casting exactly the
+  sweep's rays (arrays prepared beforehand); ``raw-nr`` the same with ``robust=False``, the traversal
+  the embree backend uses (its ratio to that is printed too);
 - ``embree`` and ``mujoco``: the full :func:`tolid_sim.lidar.simulate_sweep` (rolling poses, labels,
   realism, compaction), backends prepared beforehand.
 
@@ -131,7 +133,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"scene: {label}; t_end = {t_end} s; {cores} cores; median of {args.repeat} (mujoco: of 1)")
     print("ms = wall-clock per sweep [cpu = process CPU ms]; Mray/s from wall time; x = backend rays/s over")
     print("raw Embree rays/s at the same thread count (wall; in brackets from CPU time)")
-    cols = f"{'raw embree':>24s}  {'embree':>33s}  {'mujoco':>24s}"
+    cols = f"{'raw embree':>24s}  {'raw-nr':>8s}  {'embree':>33s}  {'x raw-nr':>8s}  {'mujoco':>24s}"
     header = f"{'preset/lidar':26s} {'rays':>7s} {'points':>7s} {'thr':>3s}  {cols}"
     print(header)
     print("-" * len(header))
@@ -146,7 +148,8 @@ def main(argv: list[str] | None = None) -> int:
         mjb = None if args.no_mujoco else make_backend("mujoco", compiled, threads=1)
         mocap = mocap_transforms(compiled, np.array([t_end]))[0]
         world = emb.meshes.world_mesh(mocap, compiled.T_world_from_ego(t_end))
-        raw = EmbreeMesh(world)
+        raw = EmbreeMesh(world, robust=True)
+        raw_nr = EmbreeMesh(world, robust=False)
         print(f"{preset}: {compiled.model.ngeom} geoms, {world.n_triangles} triangles, "
               f"{len(emb._movers)} moving bodies; embree backend prepared in {prep_e:.1f} s")  # fmt: skip
         data = compiled.new_data(t_end)
@@ -159,6 +162,7 @@ def main(argv: list[str] | None = None) -> int:
                 bounds = np.linspace(0, n_rays, k + 1).astype(int)
 
                 def run_raw(b=bounds, o=o, d=d, far=far, raw=raw) -> None:  # type: ignore[no-untyped-def]
+                    """Trace all rays on ``raw``, split over the pool when b has several chunks."""
                     if len(b) == 2:
                         raw.scene.run(o, d, dists=far.copy(), output=1)
                         return
@@ -168,7 +172,8 @@ def main(argv: list[str] | None = None) -> int:
                         f.result()
 
                 raw_ms, raw_cpu = _timed(run_raw, args.repeat)
-                cells = [f"{raw_ms:7.1f} [{raw_cpu:6.1f}] {n_rays / raw_ms / 1e3:5.2f}"]
+                nr_ms, nr_cpu = _timed(lambda run_raw=run_raw, r=raw_nr: run_raw(raw=r), args.repeat)
+                cells = [f"{raw_ms:7.1f} [{raw_cpu:6.1f}] {n_rays / raw_ms / 1e3:5.2f}", f"{nr_ms:8.1f}"]
                 for be, rep in ((emb, args.repeat), (mjb, 1)):
                     if be is None:
                         cells.append(f"{'-':>24s}")
@@ -181,8 +186,10 @@ def main(argv: list[str] | None = None) -> int:
                     ms, cpu = _timed(run, rep)
                     ratio = f" {raw_ms / ms:4.2f}x [{raw_cpu / cpu:4.2f}x]" if be is emb else ""
                     cells.append(f"{ms:7.1f} [{cpu:6.1f}] {n_rays / ms / 1e3:5.2f}{ratio}")
+                    if be is emb:
+                        cells.append(f"{nr_ms / ms:7.2f}x")
                 tag = f"{preset}/{lidar.name}"
-                row = f"{cells[0]:>24s}  {cells[1]:>33s}  {cells[2]:>24s}"
+                row = f"{cells[0]:>24s}  {cells[1]:>8s}  {cells[2]:>33s}  {cells[3]:>8s}  {cells[4]:>24s}"
                 print(f"{tag:26s} {n_rays:7d} {len(sweep):7d} {k:3d}  {row}", flush=True)
     return 0
 

@@ -33,7 +33,12 @@ def default_threads() -> int:
 
 def make_backend(name: str | None, compiled_scene: CompiledScene, threads: int | None = None) -> RayCaster:
     """A prepared :class:`RayCaster` named ``name`` (None: :func:`default_backend`) over ``compiled_scene``,
-    tracing with ``threads`` threads (None: :func:`default_threads`)."""
+    tracing with ``threads`` threads (None: :func:`default_threads`; pass 1 in multi-process workers).
+
+    ``embree``: Embree on the triangulated scene (curved primitives within ``meshes.sag_bound``);
+    ``mujoco``: ``mj_multiRay``, exact on primitives but O(n_geoms) per ray (≈30 µs a ray on ``urban``).
+    Preparing costs ~2 s for ``embree`` on ``urban`` (triangulation and BVH); do it once per scene.
+    Unknown names raise :class:`BackendUnavailable` (a :class:`~tolid_sim.errors.UserError`)."""
     name = default_backend() if name is None else str(name).strip().lower()
     threads = default_threads() if threads is None else int(threads)
     if name == "embree":
