@@ -89,16 +89,26 @@ def load_crop(calib: ViewCalib, box: tuple[int, int, int, int], out_size: int) -
     resized (bilinear) to ``(3, S, S)`` uint8 RGB."""
     if calib.image_path is None:
         raise ValueError(f"camera {calib.channel} is virtual (no image)")
+    c0, r0, c1, r1 = box
+    edges = (float(c0), float(r0), float(c1 + 1), float(r1 + 1))  # PIL boxes: pixel i covers [i, i + 1)
     try:
         with Image.open(calib.image_path) as im:
+            scale = 1
+            if im.format == "JPEG" and im.size == tuple(calib.size):
+                # decode at 1/2, 1/4 or 1/8 (DCT scaling) when the crop is shrunk at least that much anyway
+                need = min(c1 + 1 - c0, r1 + 1 - r0) / out_size
+                wanted = next((s for s in (8, 4, 2) if s <= need), 1)
+                if wanted > 1:
+                    im.draft("RGB", (-(-im.size[0] // wanted), -(-im.size[1] // wanted)))
+                    scale = round(calib.size[0] / im.size[0])
             rgb = im.convert("RGB")
     except (OSError, ValueError) as err:
         raise UserError(f"{calib.image_path}: cannot read image ({err})") from None
-    if rgb.size != tuple(calib.size):
+    if scale > 1:
+        edges = tuple(e / scale for e in edges)
+    elif rgb.size != tuple(calib.size):
         rgb = rgb.resize(tuple(calib.size), Image.BILINEAR)
-    c0, r0, c1, r1 = box
-    # PIL boxes are in pixel-edge coordinates (pixel i covers [i, i + 1)).
-    out = rgb.resize((out_size, out_size), Image.BILINEAR, box=(c0, r0, c1 + 1, r1 + 1))
+    out = rgb.resize((out_size, out_size), Image.BILINEAR, box=edges)
     return np.ascontiguousarray(np.asarray(out, dtype=np.uint8).transpose(2, 0, 1))
 
 

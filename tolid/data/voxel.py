@@ -38,7 +38,13 @@ def voxelize(
         raise ValueError(f"voxel_size must be positive, got {voxel_size}")
     order = rng.permutation(n) if rng is not None else np.arange(n)
     cells = np.floor(pts[order].astype(np.float64) / voxel_size).astype(np.int64)
-    _, first, inv_sorted = np.unique(cells, axis=0, return_index=True, return_inverse=True)
+    cells -= cells.min(axis=0)
+    dims = cells.max(axis=0) + 1
+    if float(dims[0]) * float(dims[1]) * float(dims[2]) < 2**62:  # one int64 key per voxel (fast path)
+        key = (cells[:, 0] * dims[1] + cells[:, 1]) * dims[2] + cells[:, 2]
+        _, first, inv_sorted = np.unique(key, return_index=True, return_inverse=True)
+    else:
+        _, first, inv_sorted = np.unique(cells, axis=0, return_index=True, return_inverse=True)
     keep = order[first]
     inverse = np.empty(n, dtype=np.int64)
     inverse[order] = inv_sorted.reshape(-1)

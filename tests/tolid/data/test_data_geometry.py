@@ -94,9 +94,11 @@ def test_crop_box_modes_and_intrinsics() -> None:
         assert abs((Kc @ ray)[0] / (Kc @ ray)[2] - expect) < 1e-9
 
 
-def test_crop_resize_keeps_every_projected_point_in_its_patch(tmp_path: Path) -> None:
+@pytest.mark.parametrize("ext", ["png", "jpg"])
+def test_crop_resize_keeps_every_projected_point_in_its_patch(tmp_path: Path, ext: str) -> None:
     """Paint a small bright square around a few projected points in an otherwise dark image; after the
-    crop and resize, each square's centroid lies in the patch the incidence list gives its point."""
+    crop and resize, each square's centroid lies in the patch the incidence list gives its point. (JPEG
+    images are decoded at a reduced scale when the crop shrinks enough: the mapping must stay exact.)"""
     W, H, S, p = 320, 180, 56, 14
     K = np.array([[150.0, 0, 159.5], [0, 150.0, 89.5], [0, 0, 1]])
     rng = np.random.default_rng(0)
@@ -117,8 +119,8 @@ def test_crop_resize_keeps_every_projected_point_in_its_patch(tmp_path: Path) ->
             img = np.zeros((H, W, 3), np.uint8)
             c, r = pix[i]
             img[max(r - 2, 0) : r + 3, max(c - 2, 0) : c + 3] = 255
-            path = tmp_path / f"{mode}_{i}.png"
-            Image.fromarray(img).save(path)
+            path = tmp_path / f"{mode}_{i}.{ext}"
+            Image.fromarray(img).save(path, quality=95)
             view = pair_view(
                 pts, ViewCalib("CAM", K, (W, H), np.eye(4), path), np.eye(4), S, p, mode, 1.0, 28
             )
