@@ -89,3 +89,27 @@ def test_autocast_paths_run(corpus: Path, tmp_path: Path, precision: str) -> Non
     assert result.step == 2 and all(0 < r["loss"] < 10 for r in result.records)
     state = load_checkpoint(result.checkpoint)
     assert bool(state["scaler"]) == (precision == "fp16")
+
+
+def test_teacher_stays_frozen_and_in_eval_mode(corpus: Path) -> None:
+    from tolid.data import collate
+    from tolid.train.ddp import DistEnv
+    from tolid.train.pretrain import Pretrainer, build_data, build_models
+
+    cfg = _cfg(corpus, "max_steps=2")
+    env = DistEnv(0, 1, 0, torch.device("cpu"), None)
+    dataset, sampler = build_data(cfg, env)
+    model, teacher, _ = build_models(cfg.tolid_config())
+    trainer = Pretrainer(cfg, model, teacher, env, 2)
+    t0 = {k: v.clone() for k, v in trainer.teacher.state_dict().items()}
+    s0 = {k: v.clone() for k, v in trainer.model.state_dict().items()}
+    trainer.teacher.train()  # a stray .train() must not take the teacher out of eval mode
+    for keys in list(sampler)[:2]:
+        trainer.train_step(collate([dataset[k] for k in keys], cfg.tolid_config().grid_hw))
+    assert not trainer.teacher.training and not any(m.training for m in trainer.teacher.modules())
+    assert all(not p.requires_grad and p.grad is None for p in trainer.teacher.parameters())
+    assert all(torch.equal(v, t0[k]) for k, v in trainer.teacher.state_dict().items())
+    after = trainer.model.state_dict()
+    assert torch.equal(after["student.patch_embed.proj.weight"], s0["student.patch_embed.proj.weight"])
+    assert not torch.equal(after["backbone.embedding.point.weight"], s0["backbone.embedding.point.weight"])
+    assert trainer.standardizer.step.item() == 2
