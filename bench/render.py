@@ -149,8 +149,9 @@ def table(results: list[dict]) -> str:
     if not results:
         return "no backend ran"
     head = "| image | pass | " + " | ".join(f"{r['backend']} ms" for r in results) + " |"
-    lines = [f"scene: {results[0]['scene']}; {os.cpu_count()} CPU cores", "", head,
-             "|---|---|" + "---|" * len(results)]  # fmt: skip
+    load = " ".join(f"{x:.1f}" for x in os.getloadavg())
+    title = f"scene: {results[0]['scene']}; {os.cpu_count()} CPU cores; load average at the end {load}"
+    lines = [title, "", head, "|---|---|" + "---|" * len(results)]
     for w, h in SIZES:
         for p in PASSES:
             vals = " | ".join(f"{r['images'][f'{w}x{h}'][p]:.1f}" for r in results)

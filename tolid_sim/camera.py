@@ -347,6 +347,10 @@ class RigRenderer:
     costs 0.1–0.3 s). RGB is one render pass (lit, with shadows when ``rig.render.shadows``); depth and
     segmentation share a second, unlit pass that reads the id colours and the depth buffer together.
     The ego's own geoms (group :data:`tolid_sim.scene.core.EGO_GEOM_GROUP`) are never drawn.
+
+    A GL context belongs to the process (and thread) that made it: create renderers inside worker
+    processes, after any fork, and use each from one thread. Geoms with alpha 0 are not drawn (the
+    LiDAR skips them too); translucent ones are opaque in depth and segmentation, as for the LiDAR.
     """
 
     def __init__(self, compiled: core.CompiledScene, rig: RigSpec, backend: str | None = None) -> None:

@@ -230,7 +230,8 @@ def summary_sheet(panels: dict[str, CameraPanels], bev: np.ndarray, tile_w: int 
     ``tile_w`` wide with the points redrawn at tile scale (a 2 × 2 block of tiles twice as wide for
     rigs of one or two cameras), beside the bird's-eye view."""
     few = len(panels) <= 2  # one or two cameras: a 2 × 2 block each, twice as large
-    width = 2 * tile_w if few else tile_w
+    largest = max((p.rgb.shape[1] for p in panels.values()), default=tile_w)
+    width = min(2 * tile_w if few else tile_w, largest)  # never upscale
     rows = []
     for name, p in panels.items():
         imgs = p.images(scale=width / p.rgb.shape[1], radius=1)
