@@ -42,7 +42,7 @@ $(DEVKIT_STAMP):
 
 test: system-packages $(STAMP) $(DEVKIT_STAMP)
 	$(VENV)/bin/ruff check tolid_sim tolid tests bench
-	$(VENV)/bin/pytest tests
+	$(VENV)/bin/pytest -q tests
 
 demo: system-packages $(STAMP)
 	$(VENV)/bin/tolid-sim demo
