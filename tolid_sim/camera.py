@@ -24,6 +24,7 @@ was set (``mujoco`` reads ``MUJOCO_GL`` once, at import).
 
 from __future__ import annotations
 
+import copy
 import math
 import os
 import subprocess
@@ -353,11 +354,25 @@ class RigRenderer:
     LiDAR skips them too); translucent ones are opaque in depth and segmentation, as for the LiDAR.
     """
 
-    def __init__(self, compiled: core.CompiledScene, rig: RigSpec, backend: str | None = None) -> None:
+    def __init__(
+        self, compiled: core.CompiledScene, rig: RigSpec, backend: str | None = None, cull: bool = True
+    ) -> None:
         self.compiled = compiled
         self.rig = rig
         self.model = compiled.model
         self.backend = backend or select_gl_backend()
+        self.cull = cull
+        # A private copy of the model for drawing: culled geoms get alpha 0 there (mjv_updateScene
+        # skips them) without touching the model that the LiDAR and the caller use.
+        self._vis_model = copy.copy(compiled.model)
+        self._alpha = self._vis_model.geom_rgba[:, 3].copy()
+        m = self._vis_model
+        self._always = (
+            (m.geom_type == mujoco.mjtGeom.mjGEOM_PLANE)
+            | (m.geom_type == mujoco.mjtGeom.mjGEOM_HFIELD)
+            | (m.geom_rbound <= 0)
+        )
+        self._shadow_lights = np.nonzero(m.light_castshadow)[0]
         self._cam_id: dict[str, int] = {}
         for cam in rig.cameras:
             cid = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_CAMERA, cam.name)
@@ -381,7 +396,7 @@ class RigRenderer:
     # -- lifecycle
     def _offscreen(self) -> _Offscreen:
         if self._off is None:
-            self._off = _Offscreen(self.model, self.backend, self._max_geom)
+            self._off = _Offscreen(self._vis_model, self.backend, self._max_geom)
         return self._off
 
     def close(self) -> None:
@@ -438,9 +453,6 @@ class RigRenderer:
         W, H = cam.size
         off = self._offscreen()
         self._mjcam.fixedcamid = self._cam_id[camera_name]
-        mujoco.mjv_updateScene(
-            self.model, data, self.option, None, self._mjcam, mujoco.mjtCatBit.mjCAT_ALL, off.scene
-        )
         frame = CameraFrame(
             name=camera_name,
             timestamp=float(data.time),
@@ -452,6 +464,7 @@ class RigRenderer:
         saved = flags.copy()
         try:
             if rgb:
+                self._update_scene(data, cam, frame.T_world_from_cam, casters=self.rig.render.shadows)
                 flags[mujoco.mjtRndFlag.mjRND_SHADOW] = self.rig.render.shadows
                 flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = 0
                 flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = 0
@@ -459,6 +472,7 @@ class RigRenderer:
                 off.render(rect, buf, None)
                 frame.rgb = np.ascontiguousarray(buf[::-1])
             if depth or segmentation:
+                self._update_scene(data, cam, frame.T_world_from_cam, casters=False)
                 flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
                 flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
                 flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = 0
@@ -495,6 +509,67 @@ class RigRenderer:
             t = times if isinstance(times, int | float) else times[name]
             out[name] = self.render(data, name, float(t), rgb=rgb, depth=depth, segmentation=segmentation)
         return out
+
+    def _update_scene(
+        self, data: mujoco.MjData, cam: CameraSpec, T_world_from_cam: np.ndarray, casters: bool
+    ) -> None:
+        """mjv_updateScene for one camera, without the geoms that cannot appear in its image."""
+        m = self._vis_model
+        assert self._off is not None
+        if self.cull:
+            keep = self.visible_geoms(data, cam, T_world_from_cam, casters)
+            m.geom_rgba[:, 3] = np.where(keep, self._alpha, 0.0)
+        try:
+            mujoco.mjv_updateScene(
+                m, data, self.option, None, self._mjcam, mujoco.mjtCatBit.mjCAT_ALL, self._off.scene
+            )
+        finally:
+            if self.cull:
+                m.geom_rgba[:, 3] = self._alpha
+
+    def visible_geoms(
+        self, data: mujoco.MjData, cam: CameraSpec, T_world_from_cam: np.ndarray, casters: bool = False
+    ) -> np.ndarray:
+        """(ngeom,) bool: geoms whose bounding sphere meets the camera's view frustum (conservative).
+
+        With ``casters``, also every geom whose shadow may fall into the frustum: its bounding sphere
+        swept along each shadow-casting light's direction down to the lowest geom. Planes and height
+        fields are always kept.
+        """
+        m = self._vis_model
+        centre = data.geom_xpos  # (ngeom, 3) world
+        radius = m.geom_rbound
+        R, t = T_world_from_cam[:3, :3], T_world_from_cam[:3, 3]
+        W, H = cam.size
+        fx, fy, cx, cy = cam.pinhole()
+        a_l, a_r = (-0.5 - cx) / fx, (W - 0.5 - cx) / fx
+        b_t, b_b = (-0.5 - cy) / fy, (H - 0.5 - cy) / fy
+        # Inward normals of the four side planes (through the optical centre), OpenCV camera frame.
+        normals = np.array([[1.0, 0.0, -a_l], [-1.0, 0.0, a_r], [0.0, 1.0, -b_t], [0.0, -1.0, b_b]])
+        normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+        near = float(self.model.vis.map.znear * self.model.stat.extent)
+
+        def inside(c: np.ndarray, r: np.ndarray) -> np.ndarray:
+            p = (c - t) @ R  # (n, 3) camera frame
+            ok = np.all(p @ normals.T + r[:, None] >= 0, axis=1)
+            return ok & (p[:, 2] + r >= near) & (p[:, 2] - r <= cam.far_m)
+
+        keep = self._always | inside(centre, radius)
+        if casters and len(self._shadow_lights):
+            movable = ~self._always
+            floor = float(np.min(centre[movable, 2] - radius[movable])) if movable.any() else 0.0
+            for li in self._shadow_lights:
+                if m.light_type[li] == mujoco.mjtLightType.mjLIGHT_DIRECTIONAL:
+                    d = np.broadcast_to(data.light_xdir[li], centre.shape)
+                else:
+                    d = centre - data.light_xpos[li]
+                    d = d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
+                down = -d[:, 2]
+                if np.any(down < 0.05):  # (nearly) horizontal light: shadows reach anywhere
+                    return np.ones(len(centre), dtype=bool)
+                length = np.maximum(centre[:, 2] + radius - floor, 0.0) / down
+                keep |= inside(centre + d * (length / 2)[:, None], radius + length / 2)
+        return keep
 
     @property
     def _far(self) -> float:

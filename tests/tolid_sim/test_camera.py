@@ -278,3 +278,26 @@ def test_multisampling_changes_rgb_only():
     np.testing.assert_array_equal(out["low"].geom, out["medium"].geom)
     np.testing.assert_array_equal(out["low"].depth, out["medium"].depth)
     assert not np.array_equal(out["low"].rgb, out["medium"].rgb)
+
+
+def test_frustum_culling_changes_nothing_in_the_images(nuscenes_small):
+    """Culled geoms (outside the frustum, casting no shadow into it) leave every image identical."""
+    scene = _street(moving=True)
+    compiled = camera.compile_for_rig(scene, nuscenes_small)
+    data = compiled.new_data()
+    frames = {}
+    for cull in (False, True):
+        with camera.RigRenderer(compiled, nuscenes_small, cull=cull) as rr:
+            frames[cull] = rr.render_rig(data, 0.7)
+            if cull:
+                cam = nuscenes_small.camera("CAM_BACK")
+                T = frames[cull]["CAM_BACK"].T_world_from_cam
+                seen = rr.visible_geoms(data, cam, T)
+                with_casters = rr.visible_geoms(data, cam, T, casters=True)
+                assert seen.sum() < compiled.model.ngeom and np.all(with_casters >= seen)
+    assert np.all(compiled.model.geom_rgba[:, 3] > 0)  # the caller's model is untouched
+    for name in frames[True]:
+        a, b = frames[False][name], frames[True][name]
+        np.testing.assert_array_equal(a.rgb, b.rgb)
+        np.testing.assert_array_equal(a.depth, b.depth)
+        np.testing.assert_array_equal(a.geom, b.geom)
