@@ -302,8 +302,13 @@ def _returns(ctx: _Context, caster: RayCaster, rays: SweepRays) -> dict[str, np.
         # p_end = R_end^T (r · d_world + o_column - o_end): rows of the world directions gathered above.
         v_fin = np.take(v, final, axis=0)
         shift = (T_ws[:, :3, 3] - T_end[:3, 3]).astype(np.float32)
-        pts = v_fin * r[:, None] + np.take(shift, k, axis=0)
-        pts = pts @ T_end[:3, :3].astype(np.float32)
+        w = v_fin * r[:, None] + np.take(shift, k, axis=0)
+        # The 3x3 product column by column: a BLAS call here would spin up OpenBLAS threads.
+        R = T_end[:3, :3].astype(np.float32)
+        x, y, z = w[:, 0], w[:, 1], w[:, 2]
+        pts = np.empty_like(w)
+        for c in range(3):
+            pts[:, c] = x * R[0, c] + y * R[1, c] + z * R[2, c]
     elif lidar.rolling and compensated:  # sub-rays: the beam centres, column by column
         centre = _centre_directions(lidar, pattern)[k0:k1]
         T_rel = (geometry.invert_transform(T_end) @ T_ws).astype(np.float32)  # column -> end frame
