@@ -101,19 +101,21 @@ def load_backbone(
     lift: str | None = None,
     deep_op: str | None = None,
     checkpoint: str | Path | None = None,
+    overrides: list[str] | None = None,
 ) -> Backbone:
     """Load the last checkpoint of the run folder ``run`` (or ``checkpoint``), or build ``preset``'s model
-    with its seeded random initialisation when ``run`` is None.
+    with its seeded random initialisation when ``run`` is None (``overrides``: pretraining config
+    ``key=value`` overrides of the preset, e.g. those a study pretrains with: one architecture for both).
 
-    ``lift`` (``masked``/``naive``) may always be chosen; ``deep_op`` (``fa``/``fp``) changes the
-    architecture, so with a run it must match the pretrained one. Problems are one-line UserErrors: a
-    folder that is not a run, a run without a checkpoint, an unreadable or mismatching checkpoint.
+        ``lift`` (``masked``/``naive``) may always be chosen; ``deep_op`` (``fa``/``fp``) changes the
+        architecture, so with a run it must match the pretrained one. Problems are one-line UserErrors: a
+        folder that is not a run, a run without a checkpoint, an unreadable or mismatching checkpoint.
     """
     for name, value, allowed in (("lift", lift, ("masked", "naive")), ("deep_op", deep_op, ("fa", "fp"))):
         if value is not None and value not in allowed:
             raise UserError(f"--{name.replace('_', '-')} {value!r}: expected one of {', '.join(allowed)}")
     if run is None:
-        cfg = load_config(preset)
+        cfg = load_config(preset, overrides)
         mcfg = _with_model_overrides(cfg.tolid_config(), deep_op, lift)
         model = TolidModel(mcfg)
         return Backbone(model, Geometry.from_pretrain(cfg), False, f"random-init ({preset})", cfg.resolved())

@@ -81,9 +81,9 @@ class DownstreamConfig:
 DOWNSTREAM_PRESETS: dict[str, DownstreamConfig] = {
     "paper": DownstreamConfig(),
     "tiny": DownstreamConfig(
-        epochs=8,
+        epochs=20,
         batch_size=2,
-        lr=1e-2,
+        lr=5e-2,
         warmup_epochs=1.0,
         max_points=4000,
         augment=False,

@@ -2,8 +2,9 @@
 
 The coupled model is frozen in eval mode; a head on ``[f_i || r_i]`` is trained with CE + Lovász:
 a BatchNorm + zero-initialised 1x1 conv for probing (:func:`run_probe`), an MLP for domain adaptation.
-Without augmentation (``cfg.augment`` false and ``cfg.cache_features``) the frozen features are computed
-once and reused every epoch, which is what makes CPU-sized studies fast.
+Without augmentation (``cfg.augment`` false and ``cfg.cache_features``) the frozen features of every voxel
+are computed once and reused every epoch (each step draws ``cfg.max_points`` random voxels per sample),
+which is what makes CPU-sized studies fast.
 """
 
 from __future__ import annotations
@@ -41,12 +42,19 @@ def train_frozen_head(
         torch.set_num_threads(cfg.threads)
     use_cache = cache is not None or (cfg.cache_features and not cfg.augment)
     if use_cache and cache is None:
-        cache = extract_features(deploy, train, cfg, training=True)
+        cache = extract_features(deploy, train)
+
+    def take(s: CachedSample) -> tuple[torch.Tensor, torch.Tensor]:
+        if cfg.max_points is None or len(s.labels) <= cfg.max_points:
+            return s.feats, s.labels
+        pick = torch.randperm(len(s.labels))[: cfg.max_points]  # seeded per step by fit()
+        return s.feats[pick], s.labels[pick]
 
     def forward(positions: list[int], epoch: int):
         if cache is not None:
-            feats = torch.cat([cache[p].feats for p in positions])
-            labels = torch.cat([cache[p].labels for p in positions])
+            parts = [take(cache[p]) for p in positions]
+            feats = torch.cat([f for f, _ in parts])
+            labels = torch.cat([lab for _, lab in parts])
         else:
             batch = load_batch(train, positions, epoch, cfg)
             feats, _ = deploy(batch)

@@ -39,35 +39,72 @@ def matrix_table(m: np.ndarray, rigs: list[str], signed: bool = False) -> str:
     return "\n".join(lines)
 
 
-def compare(pre: np.ndarray, base: np.ndarray) -> dict[str, float]:
-    """Mean mIoU differences (points) pretrained - random over all, diagonal, off-diagonal cells, and the
-    number of cells that improved."""
+GROUPS = ("all", "in_domain", "cross_sensor")
+"""Cell groups of a comparison: the whole matrix, its diagonal, its off-diagonal cells."""
+
+
+def compare(pre_seeds: np.ndarray, base_seeds: np.ndarray) -> dict[str, float]:
+    """Pretrained vs random-init from ``(K, A, B)`` per-seed matrices (seed k paired across backbones).
+
+    Per group (:data:`GROUPS`): the mean mIoU difference in points (``<group>``) and its standard error
+    over the paired seeds (``se_<group>``, NaN with one seed); plus the cells that improved and the mean
+    seed-to-seed std of a cell."""
+    pre, base = pre_seeds.mean(0), base_seeds.mean(0)
     d = 100 * (pre - base)
-    off = ~np.eye(len(d), dtype=bool)
-    return {
-        "all": float(np.nanmean(d)),
-        "in_domain": float(np.nanmean(np.diag(d))),
-        "cross_sensor": float(np.nanmean(d[off])) if off.any() else float("nan"),
-        "improved_cells": int((d > 0).sum()),
-        "cells": int(d.size),
-        "pretrained_mean": float(100 * np.nanmean(pre)),
-        "random_mean": float(100 * np.nanmean(base)),
+    k, n = pre_seeds.shape[0], len(d)
+    masks = {
+        "all": np.ones((n, n), bool),
+        "in_domain": np.eye(n, dtype=bool),
+        "cross_sensor": ~np.eye(n, dtype=bool),
     }
+    per_seed = 100 * (pre_seeds - base_seeds)
+    out: dict[str, float] = {"seeds": k}
+    for g, m in masks.items():
+        if not m.any():
+            out[g], out[f"se_{g}"] = float("nan"), float("nan")
+            continue
+        values = per_seed[:, m].mean(1)
+        out[g] = float(values.mean())
+        out[f"se_{g}"] = float(values.std(ddof=1) / np.sqrt(k)) if k > 1 else float("nan")
+    out.update(
+        improved_cells=int((d > 0).sum()),
+        cells=int(d.size),
+        cell_seed_std=float(
+            100 * np.concatenate([pre_seeds.std(0).ravel(), base_seeds.std(0).ravel()]).mean()
+        ),
+        pretrained_mean=float(100 * np.nanmean(pre)),
+        random_mean=float(100 * np.nanmean(base)),
+    )
+    return out
 
 
-def verdict(name: str, c: dict[str, float], noise: float = 1.0) -> str:
-    """One honest sentence: helped / hurt / no clear effect (within ``noise`` points)."""
-    if c["all"] > noise:
-        head = f"**Pretraining helped** ({name})"
-    elif c["all"] < -noise:
-        head = f"**Pretraining hurt** ({name})"
-    else:
-        head = f"**No clear effect of pretraining** ({name})"
-    cross = "n/a" if np.isnan(c["cross_sensor"]) else f"{c['cross_sensor']:+.1f}"
+def _call(value: float, se: float, floor: float) -> str:
+    noise = max(floor, 2 * se) if np.isfinite(se) else floor
+    if not np.isfinite(value):
+        return "n/a"
+    word = "helped" if value > noise else "hurt" if value < -noise else "no clear effect"
+    spread = f" ± {se:.1f} SE" if np.isfinite(se) else ""
+    return f"{word} ({value:+.1f}{spread} points; threshold {noise:.1f})"
+
+
+def verdict(name: str, c: dict[str, float], floor: float = 1.0) -> str:
+    """An honest summary: for the whole matrix, in-domain and cross-sensor cells, whether pretraining
+    helped, hurt or had no clear effect; the threshold is the larger of ``floor`` points and two standard
+    errors of the paired-seed difference."""
+    overall = _call(c["all"], c["se_all"], floor)
+    head = {"helped": "**Pretraining helped**", "hurt": "**Pretraining hurt**"}.get(
+        overall.split(" (")[0], "**No clear effect of pretraining overall**"
+    )
     return (
-        f"{head}: mean mIoU {c['pretrained_mean']:.1f}% vs {c['random_mean']:.1f}% for the random-init "
-        f"backbone, {c['all']:+.1f} points over the matrix (in-domain {c['in_domain']:+.1f}, cross-sensor "
-        f"{cross}); better in {c['improved_cells']} of {c['cells']} cells."
+        f"{head} ({name}): mean mIoU {c['pretrained_mean']:.1f}% vs {c['random_mean']:.1f}% for the "
+        f"random-init backbone; better in {c['improved_cells']} of {c['cells']} cells.\n\n"
+        f"- whole matrix: {overall}\n"
+        f"- in-domain (probe trained and evaluated on the same rig): "
+        f"{_call(c['in_domain'], c['se_in_domain'], floor)}\n"
+        f"- cross-sensor (trained on one rig, evaluated on another): "
+        f"{_call(c['cross_sensor'], c['se_cross_sensor'], floor)}\n\n"
+        f"Threshold: the larger of {floor:.0f} point and 2 standard errors over {c['seeds']} paired probe "
+        f"seeds (mean seed-to-seed std of a cell: {c['cell_seed_std']:.1f} points)."
     )
 
 
@@ -122,7 +159,8 @@ def write_report(result: StudyResult) -> Path:
     out = result.out
     rigs = result.rigs
     base = result.matrix(RANDOM)
-    comparisons = {n: compare(result.matrix(n), base) for n in result.backbones if n != RANDOM}
+    base_seeds = result.seed_matrices(RANDOM)
+    comparisons = {n: compare(result.seed_matrices(n), base_seeds) for n in result.backbones if n != RANDOM}
     _heatmap(result, out / "heatmap.png")
     info = result.info
     s = info.get("settings", {})
@@ -141,7 +179,13 @@ def write_report(result: StudyResult) -> Path:
         "",
     ]
     lines += [verdict(n, c) for n, c in comparisons.items()] or ["(no pretrained backbone)"]
-    lines += ["", "Differences within about one point are at the noise level of a study this small.", ""]
+    lines += [
+        "",
+        "The standard error covers only the probes' own randomness (head initialisation, point draws); with "
+        "a handful of val frames from one scene the scene-to-scene variation is larger, so read small "
+        "differences as noise.",
+        "",
+    ]
     for name in result.backbones:
         lines += [f"## {name}", "", matrix_table(result.matrix(name), rigs), ""]
     for name in comparisons:
@@ -171,6 +215,7 @@ def write_report(result: StudyResult) -> Path:
         "rigs": rigs,
         "backbones": result.backbones,
         "miou": result.miou,
+        "miou_per_seed": result.runs,
         "comparisons": comparisons,
         "seconds": secs,
         **info,

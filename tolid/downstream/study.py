@@ -61,6 +61,8 @@ class StudySettings:
         mixes: pretraining mixes, each a tuple of rig names (default: one mix of every rig).
         pretrain: pretraining preset (``tiny``/``paper``) and its ``key=value`` overrides.
         probe: downstream preset and overrides of the linear probes.
+        probe_seeds: linear probes per cell (seeds ``seed .. seed + K - 1``, paired across backbones);
+            the report uses their spread as the noise level of the comparison.
         classes: class set of the probes.
         probe_rig: the fixed camera rig of the deployment model.
         workers: generator worker processes.
@@ -78,6 +80,7 @@ class StudySettings:
     pretrain_overrides: tuple[str, ...] = ()
     probe: str = "tiny"
     probe_overrides: tuple[str, ...] = ()
+    probe_seeds: int = 3
     classes: str = "nuscenes16"
     probe_rig: str = DEFAULT_RIG
     workers: int = 1
@@ -88,10 +91,10 @@ STUDY_PRESETS: dict[str, StudySettings] = {
     "tiny": StudySettings(
         train_scenes=2,
         val_scenes=1,
-        frames=3,
+        frames=4,
         pretrain="tiny",
         pretrain_overrides=(
-            "epochs=12",
+            "epochs=16",
             "data.num_workers=0",
             "progress=false",
             "log_every=5",
@@ -100,7 +103,8 @@ STUDY_PRESETS: dict[str, StudySettings] = {
             "threads=1",
         ),
         probe="tiny",
-        probe_overrides=("epochs=10",),
+        probe_overrides=("epochs=40",),
+        workers=2,
     ),
     "paper": StudySettings(
         train_scenes=40,
@@ -116,17 +120,26 @@ STUDY_PRESETS: dict[str, StudySettings] = {
 
 @dataclass
 class StudyResult:
-    """Matrices ``miou[backbone][train rig][val rig]`` in [0, 1], timings and paths."""
+    """Matrices ``miou[backbone][train rig][val rig]`` in [0, 1] (mean over probe seeds; ``runs`` holds the
+    per-seed values), timings and paths."""
 
     out: Path
     rigs: list[str]
     backbones: list[str]
     miou: dict[str, dict[str, dict[str, float]]]
+    runs: dict[str, dict[str, dict[str, list[float]]]] = field(default_factory=dict)
     seconds: dict[str, float] = field(default_factory=dict)
     info: dict[str, Any] = field(default_factory=dict)
 
     def matrix(self, backbone: str) -> np.ndarray:
+        """``(A, B)`` mean mIoU over the probe seeds."""
         return np.array([[self.miou[backbone][a][b] for b in self.rigs] for a in self.rigs])
+
+    def seed_matrices(self, backbone: str) -> np.ndarray:
+        """``(K, A, B)`` mIoU of each probe seed."""
+        return np.array([[self.runs[backbone][a][b] for b in self.rigs] for a in self.rigs]).transpose(
+            2, 0, 1
+        )
 
 
 def parse_mix(text: str, rigs: list[str]) -> tuple[str, ...]:
@@ -177,7 +190,7 @@ def _pretrain(s: StudySettings, corpora: list[Path], out: Path) -> Path:
     from tolid.train.config import load_config, validate_config
     from tolid.train.pretrain import pretrain
 
-    cfg = load_config(s.pretrain, list(s.pretrain_overrides) + [f"seed={s.seed}"])
+    cfg = load_config(s.pretrain, [*s.pretrain_overrides, f"seed={s.seed}"])
     raw = cfg.model_dump(mode="json")
     raw["data"]["corpora"] = [CorpusSpec("nuscenes", str(c), name=c.name).to_dict() for c in corpora]
     cfg = validate_config(raw, "study")
@@ -191,25 +204,27 @@ def _probe_matrix(
     trains: dict[str, LabelledCorpus],
     vals: dict[str, LabelledCorpus],
     cfg: DownstreamConfig,
-) -> dict[str, dict[str, float]]:
+    seeds: int = 1,
+) -> dict[str, dict[str, list[float]]]:
+    """``miou[train rig][val rig]`` = one value per probe seed (``cfg.seed + k``); frozen features are
+    extracted once (without augmentation) and shared by the seeds."""
     deploy = deployment(backbone)
     val_cache = {b: extract_features(deploy, corpus) for b, corpus in vals.items()}
-    out: dict[str, dict[str, float]] = {}
+    out: dict[str, dict[str, list[float]]] = {}
     for a, train in trains.items():
-        with torch.random.fork_rng(devices=[]):
-            torch.manual_seed(cfg.seed)
-            head = make_head("linear", deploy.out_channels, train.num_classes)
-        train_frozen_head(deploy, head, train, replace(cfg, cache_features=not cfg.augment), f"probe {a}")
-        out[a] = {
-            b: evaluate_cached(head, cache, train.num_classes, vals[b].label, train.class_set).miou()
-            for b, cache in val_cache.items()
-        }
-        log.info(
-            "probe %s [%s]: %s",
-            a,
-            backbone.source,
-            ", ".join(f"{b} {100 * v:.1f}" for b, v in out[a].items()),
-        )
+        train_cache = None if cfg.augment else extract_features(deploy, train)
+        out[a] = {b: [] for b in vals}
+        for k in range(seeds):
+            c = replace(cfg, seed=cfg.seed + k)
+            with torch.random.fork_rng(devices=[]):
+                torch.manual_seed(c.seed)
+                head = make_head("linear", deploy.out_channels, train.num_classes)
+            train_frozen_head(deploy, head, train, c, f"probe {a} seed {c.seed}", cache=train_cache)
+            for b, cache in val_cache.items():
+                cm = evaluate_cached(head, cache, train.num_classes, vals[b].label, train.class_set)
+                out[a][b].append(cm.miou())
+        means = ", ".join(f"{b} {100 * np.mean(v):.1f}" for b, v in out[a].items())
+        log.info("probe %s [%s]: %s", a, backbone.source, means)
     return out
 
 
@@ -255,7 +270,8 @@ def run_study(
         "val": make(s, val_root, s.seed + VAL_SEED_OFFSET, s.val_scenes),
     }
     seconds["generate"] = time.perf_counter() - tic
-    backbones: dict[str, Backbone] = {"random-init": load_backbone(None, s.pretrain)}
+    pre_overrides = [*s.pretrain_overrides, f"seed={s.seed}"]
+    backbones: dict[str, Backbone] = {"random-init": load_backbone(None, s.pretrain, overrides=pre_overrides)}
     tic = time.perf_counter()
     for mix in mixes:
         name = _mix_name(mix, rigs)
@@ -284,13 +300,18 @@ def run_study(
     for name, b in backbones.items():
         if b.geometry != geometry:
             raise UserError(f"backbone {name}: its data geometry differs from the random-init one")
-    miou = {name: _probe_matrix(b, trains, vals, probe_cfg) for name, b in backbones.items()}
+    runs = {name: _probe_matrix(b, trains, vals, probe_cfg, s.probe_seeds) for name, b in backbones.items()}
+    miou = {
+        n: {a: {b: float(np.mean(v)) for b, v in row.items()} for a, row in m.items()}
+        for n, m in runs.items()
+    }
     seconds["probe"] = time.perf_counter() - tic
     result = StudyResult(
         out,
         rigs,
         list(backbones),
         miou,
+        runs,
         seconds,
         {
             "settings": asdict(s),

@@ -42,6 +42,8 @@ def test_minimal_study_writes_complete_report(tmp_path: Path):
                  "| **nuscenes** |", "Command: `tolid study (test)`", "Wall time"):  # fmt: skip
         assert text in report, text
     assert any(v in report for v in ("Pretraining helped", "Pretraining hurt", "No clear effect"))
+    for text in ("- whole matrix: ", "- in-domain ", "- cross-sensor ", "3 paired probe seeds"):
+        assert text in report, text
     assert (out / "heatmap.png").stat().st_size > 1000
     record = json.loads((out / "results.json").read_text())
     assert set(record["miou"]) == set(result.backbones)
