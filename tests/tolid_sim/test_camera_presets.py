@@ -3,8 +3,9 @@
 For each preset: one sweep (noise, drop, divergence and rolling sweep off) and every camera rendered at
 the sweep's time; each point projected with ``project_points`` and the rig calibration and compared
 with the rendered depth and class at its pixel (``tolid_sim.consistency``). Once with a static ego,
-once with the ego driving its trajectory. Full resolution for the static ego; half resolution (same
-field of view) for the moving ego, to keep the suite fast.
+once with the ego driving its trajectory and each camera at its own trigger time (static geometry
+compared then). Full resolution for the static ego; half resolution (same field of view) for the
+moving ego, to keep the suite fast.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import pytest
 from tolid_sim import camera, geometry
 from tolid_sim.consistency import consistency_stats, merge_stats
 from tolid_sim.presets import preset_names
+from tolid_sim.preview import camera_trigger_times
 from tolid_sim.scene import core
 from tolid_sim.spec import RigSpec, load_rig
 
@@ -51,8 +53,12 @@ def _static(scene: core.Scene) -> core.Scene:
     return dataclasses.replace(scene, ego_trajectory=core.StaticTrajectory(T))
 
 
-def preset_consistency(scene: core.Scene, rig: RigSpec) -> tuple[dict, dict]:
-    """(pooled stats, per-camera stats) of one ideal sweep against all cameras at the sweep time."""
+def preset_consistency(
+    scene: core.Scene, rig: RigSpec, camera_times: dict[str, float] | None = None
+) -> tuple[dict, dict]:
+    """(pooled stats, per-camera stats) of one ideal sweep ending at ``T_SWEEP`` against every camera,
+    rendered at the sweep time or at ``camera_times``. With other camera times, points on moving bodies
+    (which moved in between) are left out and the ego motion enters the LiDAR -> camera transform."""
     compiled = camera.compile_for_rig(scene, rig)
     data = compiled.new_data(0.0)
     sweep = lidar_mod.simulate_sweep(compiled, data, rig.lidar, T_SWEEP, np.random.default_rng(0))
@@ -61,25 +67,22 @@ def preset_consistency(scene: core.Scene, rig: RigSpec) -> tuple[dict, dict]:
     np.testing.assert_allclose(
         T_world_from_lidar, compiled.T_world_from_ego(T_SWEEP) @ rig.lidar.T_ego_from_lidar(), atol=1e-9
     )
+    points, classes = sweep.points, sweep.sim_class
+    if camera_times is not None:
+        static = ~compiled.geom_moving[sweep.geom]
+        points, classes = points[static], classes[static]
     per = {}
     with camera.RigRenderer(compiled, rig) as rr:
         for cam in rig.cameras:
-            f = rr.render(data, cam.name, T_SWEEP, rgb=False)
-            # the rig calibration (not the renderer's pose) maps LiDAR points into the camera
-            T_cam_from_lidar = geometry.invert_transform(cam.T_ego_from_cam()) @ rig.lidar.T_ego_from_lidar()
-            np.testing.assert_allclose(
-                geometry.invert_transform(f.T_world_from_cam) @ T_world_from_lidar,
-                T_cam_from_lidar,
-                atol=1e-6,
-            )
+            t_cam = T_SWEEP if camera_times is None else camera_times[cam.name]
+            f = rr.render(data, cam.name, t_cam, rgb=False)
+            assert f.timestamp == t_cam
+            # the rig calibration and the ego poses (not the renderer's pose) map points into the camera
+            T_world_from_cam = compiled.T_world_from_ego(t_cam) @ cam.T_ego_from_cam()
+            T_cam_from_lidar = geometry.invert_transform(T_world_from_cam) @ T_world_from_lidar
+            np.testing.assert_allclose(f.T_world_from_cam, T_world_from_cam, atol=1e-6)
             per[cam.name] = consistency_stats(
-                sweep.points,
-                sweep.sim_class,
-                f.depth,
-                f.sim_class,
-                cam.K(),
-                T_cam_from_lidar,
-                keep_arrays=True,
+                points, classes, f.depth, f.sim_class, cam.K(), T_cam_from_lidar, keep_arrays=True
             )
     return merge_stats(list(per.values())), per
 
@@ -87,7 +90,7 @@ def preset_consistency(scene: core.Scene, rig: RigSpec) -> tuple[dict, dict]:
 def _check(total: dict, per: dict) -> None:
     for name, s in per.items():
         assert s["visibility_violations"] == 0, name
-    assert total["n_compared"] > 500
+    assert total["n_compared"] > 100
     assert total["median_abs_depth_error_m"] < 0.01, total
     assert total["p99_rel_depth_error"] < 0.01, total
     assert total["class_agreement"] >= 0.99, total
@@ -102,8 +105,14 @@ def test_preset_consistency_static_ego_full_resolution(urban, preset):
 
 @pytest.mark.parametrize("preset", PRESETS)
 def test_preset_consistency_moving_ego(urban, preset):
+    """The ego drives; each camera fires at its own time within the sweep (when the spin crosses its
+    axis, nuScenes-style), up to one sweep period before the points' time."""
     rig = camera.scale_rig(ideal_lidar(load_rig(preset)), 0.5)
     speed = np.linalg.norm(urban.ego_trajectory.velocity(T_SWEEP))
     assert speed > 1.0, "the urban ego should be driving"
-    total, per = preset_consistency(urban, rig)
+    times = camera_trigger_times(rig, T_SWEEP)
+    if not rig.lidar.azimuth.spin:  # a forward LiDAR triggers nothing: stagger the cameras by 20 ms
+        times = {c.name: T_SWEEP - 0.02 * (i + 1) for i, c in enumerate(rig.cameras)}
+    assert all(t < T_SWEEP for t in times.values()) or len(rig.cameras) == 1
+    total, per = preset_consistency(urban, rig, times)
     _check(total, per)
