@@ -5,7 +5,7 @@ the sweep's time; each point projected with ``project_points`` and the rig calib
 with the rendered depth and class at its pixel (``tolid_sim.consistency``). Once with a static ego,
 once with the ego driving its trajectory and each camera at its own trigger time (static geometry
 compared then). Full resolution for the static ego; half resolution (same field of view) for the
-moving ego, to keep the suite fast.
+moving ego of multi-camera rigs, to keep the suite fast.
 """
 
 from __future__ import annotations
@@ -57,8 +57,9 @@ def preset_consistency(
     scene: core.Scene, rig: RigSpec, camera_times: dict[str, float] | None = None
 ) -> tuple[dict, dict]:
     """(pooled stats, per-camera stats) of one ideal sweep ending at ``T_SWEEP`` against every camera,
-    rendered at the sweep time or at ``camera_times``. With other camera times, points on moving bodies
-    (which moved in between) are left out and the ego motion enters the LiDAR -> camera transform."""
+    rendered at the sweep time or at ``camera_times``. With other camera times, moving bodies (which
+    moved in between) are left out on both sides and the ego motion enters the LiDAR -> camera
+    transform."""
     compiled = camera.compile_for_rig(scene, rig)
     data = compiled.new_data(0.0)
     sweep = lidar_mod.simulate_sweep(compiled, data, rig.lidar, T_SWEEP, np.random.default_rng(0))
@@ -81,8 +82,11 @@ def preset_consistency(
             T_world_from_cam = compiled.T_world_from_ego(t_cam) @ cam.T_ego_from_cam()
             T_cam_from_lidar = geometry.invert_transform(T_world_from_cam) @ T_world_from_lidar
             np.testing.assert_allclose(f.T_world_from_cam, T_world_from_cam, atol=1e-6)
+            depth = f.depth
+            if camera_times is not None:  # the camera's view of moving bodies is not compared either
+                depth = np.where(compiled.geom_moving[np.maximum(f.geom, 0)] & (f.geom >= 0), 0.0, depth)
             per[cam.name] = consistency_stats(
-                points, classes, f.depth, f.sim_class, cam.K(), T_cam_from_lidar, keep_arrays=True
+                points, classes, depth, f.sim_class, cam.K(), T_cam_from_lidar, keep_arrays=True
             )
     return merge_stats(list(per.values())), per
 
@@ -107,7 +111,9 @@ def test_preset_consistency_static_ego_full_resolution(urban, preset):
 def test_preset_consistency_moving_ego(urban, preset):
     """The ego drives; each camera fires at its own time within the sweep (when the spin crosses its
     axis, nuScenes-style), up to one sweep period before the points' time."""
-    rig = camera.scale_rig(ideal_lidar(load_rig(preset)), 0.5)
+    rig = ideal_lidar(load_rig(preset))
+    if len(rig.cameras) > 1:
+        rig = camera.scale_rig(rig, 0.5)
     speed = np.linalg.norm(urban.ego_trajectory.velocity(T_SWEEP))
     assert speed > 1.0, "the urban ego should be driving"
     times = camera_trigger_times(rig, T_SWEEP)
