@@ -432,9 +432,11 @@ class EmbreeBackend:
         if pair.size == 0:
             return
         k = k_idx[pair]
-        a = _wrap(rays.column_azimuth[k] + rays.ray_azimuth_offset[m] - alpha[pair])
-        ok = inside[pair] | (np.abs(a) <= half_w[pair] + _TOL)
-        pair, m, k = pair[ok], m[ok], k[ok]
+        off = rays.ray_azimuth_offset
+        if off.max() - off.min() > 0:  # rays of a column differ in azimuth: per-ray azimuth window
+            a = _wrap(rays.column_azimuth[k] + off[m] - alpha[pair])
+            ok = inside[pair] | (np.abs(a) <= half_w[pair] + _TOL)
+            pair, m, k = pair[ok], m[ok], k[ok]
         ray = k * M + m
         # Into the body frame (x_local = R^T (x_world - t)), relative to the sphere centre.
         R_p, t_p = Pk[:, :, :3], Pk[:, :, 3]
