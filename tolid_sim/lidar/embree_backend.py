@@ -467,7 +467,7 @@ class EmbreeBackend:
         won = hit[dist[ray_h] == d_tot]  # a ray may meet several bodies: the nearest wins
         rw = ray[won]
         geom[rw] = g_h[won]
-        Rw = Rr[won]
+        Rw = np.take(R_p, pair[won], axis=0).astype(np.float32)  # body rotation of each winning ray
         nl = n_h[won]
         ng[rw] = Rw[:, :, 0] * nl[:, 0:1] + Rw[:, :, 1] * nl[:, 1:2] + Rw[:, :, 2] * nl[:, 2:3]
 

@@ -208,6 +208,8 @@ def test_parked_agents_are_seen_by_both_backends() -> None:
     if len(sweeps) == 2:
         np.testing.assert_array_equal(sweeps[0].column, sweeps[1].column)
         np.testing.assert_allclose(sweeps[0].range_m, sweeps[1].range_m, atol=FLOAT_TOL_M)
+        # Intensity follows the incidence angle: the moving box's normals must match MuJoCo's exactly.
+        np.testing.assert_allclose(sweeps[0].intensity, sweeps[1].intensity, rtol=1e-3, atol=1e-3)
 
 
 def test_poser_matches_set_time(street: core.CompiledScene) -> None:
@@ -242,3 +244,31 @@ def test_default_and_cached_backends(street: core.CompiledScene) -> None:
     a = cached_backend(None, street, threads=1)
     assert a.name == default_backend() and cached_backend(None, street, threads=1) is a
     assert isinstance(a, RayCaster)
+
+
+@needs_embree
+def test_moving_bodies_normals_match_mujoco() -> None:
+    """Several moving boxes with different headings: ranges and incidence-driven intensities agree."""
+    from tolid_sim.lidar.testing import AgentDef, make_scene
+
+    agents = [
+        AgentDef(10 + i, core.ConstantVelocityTrajectory((x, y, 0.0), yaw, 6.0), size=(4.0, 2.0, 2.0))
+        for i, (x, y, yaw) in enumerate(
+            [(10.0, 3.0, 0.0), (-8.0, -6.0, np.pi / 2), (4.0, -12.0, np.pi / 4), (-15.0, 9.0, 2.0)]
+        )
+    ]
+    scene = make_scene([], agents, ego_size=TINY_EGO)
+    lidar = make_lidar(16, 720, elevation=(-15.0, 10.0), height=1.2)
+    s = [
+        simulate_sweep(
+            scene, scene.new_data(), lidar, 1.0, np.random.default_rng(0), make_backend(n, scene, 1)
+        )
+        for n in ("mujoco", "embree")
+    ]
+    assert len(s[0]) > 200 and set(np.unique(s[0].instance).tolist()) == {10, 11, 12, 13}
+    np.testing.assert_array_equal(
+        s[0].column.astype(np.int64) * 16 + s[0].ring, s[1].column.astype(np.int64) * 16 + s[1].ring
+    )
+    np.testing.assert_array_equal(s[0].geom, s[1].geom)
+    np.testing.assert_allclose(s[0].range_m, s[1].range_m, atol=FLOAT_TOL_M)
+    np.testing.assert_allclose(s[0].intensity, s[1].intensity, rtol=1e-3, atol=1e-2)
