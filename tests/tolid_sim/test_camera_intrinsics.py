@@ -190,3 +190,27 @@ def test_camera_pose_follows_moving_ego_at_render_time():
             d_world = rays @ expected[:3, :3].T
             z_expected = -expected[2, 3] / d_world[:, 2]
             np.testing.assert_allclose(frame.depth[H - 1], z_expected, rtol=1e-5)
+
+
+def test_naive_principal_pixel_formulas_are_measurably_wrong():
+    """The half-pixel term matters: W/2 − cx (or the opposite sign) shifts the image by ≥ 0.5 px."""
+    rig = _rig([_cam()])
+    cam = rig.cameras[0]
+    T_wc = cam.T_ego_from_cam()
+    n = np.array([0.3, 0.25, 1.0]) / np.linalg.norm([0.3, 0.25, 1.0])
+    dist = 6.0 * n[2]
+    scene = _scene(lambda s: _add_plane_in_cam(s, T_wc, n, dist))
+    expected = dist / (geometry.pixel_rays(cam.K(), cam.size) @ n)
+    errors = {}
+    for name, pp in {
+        "pinned": ((W - 1) / 2 - CX, (H - 1) / 2 - CY),
+        "W/2 - cx": (W / 2 - CX, H / 2 - CY),
+        "cx - W/2": (CX - W / 2, CY - H / 2),
+    }.items():
+        compiled = camera.compile_for_rig(scene, rig)
+        compiled.model.cam_intrinsic[0, 2:] = np.asarray(pp) * camera.PIXEL_PITCH_M  # lengths, not pixels
+        with camera.RigRenderer(compiled, rig) as rr:
+            depth = rr.render(compiled.new_data(), "C", 0.0, rgb=False, segmentation=False).depth
+        errors[name] = float(np.max(np.abs(depth - expected) / expected))
+    assert errors["pinned"] < 1e-5
+    assert errors["W/2 - cx"] > 1e-3 and errors["cx - W/2"] > 1e-3, errors
