@@ -4,7 +4,7 @@ name: pandasetgt
 description: PandaSet-GT rig - Hesai PandarGT (150 channels, 60 deg forward FOV, 10 Hz) + 3 front cameras
 lidars:
   - name: PANDARGT
-    mount: {translation: [1.60, 0.0, 1.80], rpy_deg: [0.0, 0.0, 0.0]}
+    mount: {translation: [2.20, 0.0, 1.95], rpy_deg: [0.0, 0.0, 0.0]}   # front of the roof rack, approx.
     beams:
       elevation_deg: {min: -10.0, max: 10.0, count: 150}   # VFOV approx. 20 deg, uniform
     azimuth: {fov_deg: 60.0, center_deg: 0.0, resolution_deg: 0.1}   # 600 columns, approx.

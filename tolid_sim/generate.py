@@ -166,8 +166,13 @@ def _init_worker(q: Any) -> None:
     _progress_queue = q
 
 
-def run_unit(job: Job, out: str, scene_index: int, frames: list[int]) -> UnitResult:
-    """Compute and write ``frames`` of one scene for every rig (one worker's share)."""
+def run_unit(
+    job: Job, out: str, scene_index: int, frames: list[int], threads: int | None = None
+) -> UnitResult:
+    """Compute and write ``frames`` of one scene for every rig (one worker's share).
+
+    ``threads`` caps the ray-casting threads (1 per worker when several workers share the cores).
+    """
     from .camera import RigRenderer, compile_for_rig, select_gl_backend
     from .formats.capture import Box, CameraCapture, FrameCapture, LidarCapture
     from .lidar import make_backend, simulate_sweep
@@ -198,7 +203,7 @@ def run_unit(job: Job, out: str, scene_index: int, frames: list[int]) -> UnitRes
                 compiled,
                 compiled.new_data(0.0),
                 RigRenderer(compiled, rig),
-                make_backend(job.backend, compiled),
+                make_backend(job.backend, compiled, threads=threads),
             )
         )
     # nuScenes global coordinates are positive with the map's bottom-left pixel at the origin
@@ -380,7 +385,7 @@ def generate(job: Job, out: Path, workers: int = 1, progress: bool = True) -> di
             with cf.ProcessPoolExecutor(
                 workers, mp_context=ctx, initializer=_init_worker, initargs=(q,)
             ) as pool:
-                futures = [pool.submit(run_unit, job, str(out), s, frames) for s, frames in units]
+                futures = [pool.submit(run_unit, job, str(out), s, frames, 1) for s, frames in units]
                 pending = set(futures)
                 while pending:
                     done, pending = cf.wait(pending, timeout=0.2)

@@ -195,19 +195,46 @@ def new_spec(name: str = "scene") -> mujoco.MjSpec:
 def add_ego_body(
     spec: mujoco.MjSpec, length: float, width: float, height: float, rear_overhang: float
 ) -> mujoco.MjsBody:
-    """Add the ego mocap body with a box for its chassis (class ``ego``, group :data:`EGO_GEOM_GROUP`)."""
+    """Add the ego mocap body: lower body and cabin boxes (class ``ego``, group :data:`EGO_GEOM_GROUP`)."""
     body = spec.worldbody.add_body(name=EGO_BODY, mocap=True)
-    g = body.add_geom(name="ego_chassis", type=mujoco.mjtGeom.mjGEOM_BOX, rgba=[0.8, 0.8, 0.85, 1.0])
-    g.group = EGO_GEOM_GROUP
-    label_geom(g, "ego", 0, 0.5)
+    for name in EGO_GEOMS:
+        g = body.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_BOX, rgba=[0.8, 0.8, 0.85, 1.0])
+        g.group = EGO_GEOM_GROUP
+        label_geom(g, "ego", 0, 0.5)
     resize_ego(spec, length, width, height, rear_overhang)
     return body
 
 
+EGO_GEOMS = ("ego_chassis", "ego_cabin")
+GROUND_CLEARANCE = 0.1
+
+
+def ego_boxes(length: float, width: float, height: float, rear_overhang: float) -> list[tuple[list, list]]:
+    """(half sizes, centre) in the ego frame of the lower body and of the cabin of a car-like vehicle.
+
+    The lower body spans the whole length and width up to half the height; the cabin (the roof between
+    windscreen and rear window: 75 % of the width, the middle 45 % of the length) reaches the full
+    height. A roof-mounted LiDAR therefore loses only its steepest beams to the roof, as on a real car.
+    """
+    x_mid = length / 2 - rear_overhang
+    lower_top = GROUND_CLEARANCE + 0.5 * (height - GROUND_CLEARANCE)
+    chassis = (
+        [length / 2, width / 2, (lower_top - GROUND_CLEARANCE) / 2],
+        [x_mid, 0.0, (lower_top + GROUND_CLEARANCE) / 2],
+    )
+    cabin_len = 0.45 * length
+    cabin = (
+        [cabin_len / 2, 0.75 * width / 2, (height - lower_top) / 2],
+        [x_mid - 0.05 * length, 0.0, (height + lower_top) / 2],
+    )
+    return [chassis, cabin]
+
+
 def resize_ego(spec: mujoco.MjSpec, length: float, width: float, height: float, rear_overhang: float) -> None:
-    """Give the ego chassis geom of ``spec`` the rig's vehicle dimensions (metres)."""
-    g = spec.geom("ego_chassis")
-    if g is None:
-        raise ValueError("scene has no ego_chassis geom")
-    g.size = [length / 2, width / 2, height / 2 - 0.1]
-    g.pos = [length / 2 - rear_overhang, 0.0, height / 2 + 0.1]
+    """Give the ego geoms of ``spec`` the rig's vehicle dimensions (metres)."""
+    for name, (half, centre) in zip(EGO_GEOMS, ego_boxes(length, width, height, rear_overhang), strict=True):
+        g = spec.geom(name)
+        if g is None:
+            raise ValueError(f"scene has no {name} geom (build the ego with add_ego_body)")
+        g.size = half
+        g.pos = centre
