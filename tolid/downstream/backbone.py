@@ -10,6 +10,7 @@ architecture is built from a preset with its seeded random initialisation (the r
 from __future__ import annotations
 
 import dataclasses
+import logging
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -140,7 +141,13 @@ def load_backbone(
             "deeper-stage operator is part of the architecture (pretrain with model.deep_op=... to ablate it)"
         )
     mcfg = _with_model_overrides(pretrained_cfg, None, lift)
-    model = TolidModel(mcfg)
+    vit_log = logging.getLogger("tolid.models.vit")
+    level = vit_log.level
+    vit_log.setLevel(logging.ERROR)  # "no checkpoint, random initialisation": the run's weights follow
+    try:
+        model = TolidModel(mcfg)
+    finally:
+        vit_log.setLevel(level)
     weights = {k: v for k, v in state["model"].items() if not k.startswith("seg_head.")}
     ckpt.check_state_dict(model, weights, f"checkpoint {path}")
     model.load_state_dict(weights)

@@ -132,6 +132,7 @@ def _heatmap(result: StudyResult, path: Path) -> None:
             im = ax.imshow(v, cmap="RdBu", vmin=-lim, vmax=lim)
         else:
             im = ax.imshow(v, cmap="viridis", vmin=0, vmax=max(float(np.nanmax(v)), 1.0))
+        top = max(float(np.nanmax(np.abs(v))), 1e-9)
         for i in range(k):
             for j in range(k):
                 ax.text(
@@ -141,7 +142,9 @@ def _heatmap(result: StudyResult, path: Path) -> None:
                     ha="center",
                     va="center",
                     fontsize=8,
-                    color="black" if signed else "white",
+                    color=("white" if abs(v[i, j]) > 0.6 * top else "black")
+                    if signed
+                    else ("black" if v[i, j] > 0.6 * top else "white"),
                 )
         ax.set_xticks(range(k), rigs, rotation=45, ha="right", fontsize=7)
         ax.set_yticks(range(k), rigs, fontsize=7)

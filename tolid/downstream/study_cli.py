@@ -4,6 +4,10 @@
                 [--config tiny|paper] [--train-scenes N] [--val-scenes N] [--frames N] [--mix all|RIG+RIG ...]
                 [--seed S] [--workers W]
 
+Ablations apply to every backbone of the study (random-init included) through the pretraining
+configuration: ``--pretrain-set model.lift=naive`` (naive instead of masked bilinear lifting) and
+``--pretrain-set model.deep_op=fp`` (Frustum Pooling instead of Attention at the deeper stages).
+
 The work is in :mod:`tolid.downstream.study`; this module is the command registered in :mod:`tolid.cli`.
 """
 
@@ -51,7 +55,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="extra pretraining override, e.g. max_steps=50 (repeat)",
+        help="extra pretraining override, e.g. max_steps=50, model.lift=naive, model.deep_op=fp (repeat)",
     )
     parser.add_argument(
         "--probe-set",
