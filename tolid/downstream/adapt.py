@@ -34,10 +34,11 @@ def run_adapt(
     """Train the MLP head on ``source``, evaluate on ``target`` (both in the same class set, shared10)."""
     if source.class_set != target.class_set:
         raise ValueError("source and target must use the same class set")
-    deploy = deployment(backbone, lift)
+    dev = cfg.torch_device()
+    deploy = deployment(backbone, lift, device=dev)
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(cfg.seed)
-        head = make_head("mlp", deploy.out_channels, source.num_classes, cfg.mlp_hidden)
+        head = make_head("mlp", deploy.out_channels, source.num_classes, cfg.mlp_hidden).to(dev)
     records = train_frozen_head(deploy, head, source, cfg, f"adapt {source.label}")
     cm = evaluate(deploy, head, target)
     info = {

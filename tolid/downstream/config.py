@@ -11,6 +11,7 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
+import torch
 import yaml
 
 from tolid_sim.errors import UserError
@@ -40,6 +41,7 @@ class DownstreamConfig:
         threads: torch CPU threads (None: torch's default). The tiny preset uses 1: its layers are so small
             that a second thread mostly adds synchronisation, which is ruinous on a shared CPU.
         log_every: steps between log lines.
+        device: ``auto`` (CUDA when available, else CPU), ``cpu`` or ``cuda``.
     """
 
     epochs: int = 20
@@ -57,6 +59,7 @@ class DownstreamConfig:
     seed: int = 0
     threads: int | None = None
     log_every: int = 10
+    device: str = "auto"
 
     def validate(self) -> DownstreamConfig:
         checks = [
@@ -68,11 +71,20 @@ class DownstreamConfig:
             (self.max_points is None or self.max_points > 0, "max_points must be positive or null"),
             (self.backbone_lr_scale > 0, "backbone_lr_scale must be positive"),
             (self.mlp_hidden >= 0, "mlp_hidden must be >= 0"),
+            (self.device in ("auto", "cpu", "cuda"), "device must be auto, cpu or cuda"),
         ]
         for ok, msg in checks:
             if not ok:
                 raise UserError(f"downstream config: {msg}")
         return self
+
+    def torch_device(self) -> torch.device:
+        """The device to train and evaluate on (``cuda`` without a GPU is a UserError)."""
+        if self.device == "cuda" and not torch.cuda.is_available():
+            raise UserError("downstream config: device=cuda but no CUDA device is available")
+        if self.device == "auto":
+            return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+        return torch.device(self.device)
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)

@@ -54,7 +54,9 @@ class DeploymentModel(nn.Module):
 
     def forward(self, batch: Batch) -> tuple[Tensor, Tensor]:
         """``batch`` (``B == 1`` concatenated samples, all rig views) -> ``feats (N, C_w + C_S)`` and
-        ``seen (N,)`` bool (the point projects into at least one view)."""
+        ``seen (N,)`` bool (the point projects into at least one view), on the model's device (the batch is
+        moved there)."""
+        batch = batch.to(next(self.tolid.parameters()).device)
         with torch.set_grad_enabled(torch.is_grad_enabled() and not self.frozen):
             return self._features(batch)
 
@@ -67,7 +69,8 @@ class DeploymentModel(nn.Module):
                 m.backbone.embed(batch.feats, batch.knn), cells, 0, m.cfg.wi_depth, batch.sample_idx
             )
             f = x[0].T
-            return torch.cat([f, f.new_zeros(n, m.cfg.student_dim)], 1), torch.zeros(n, dtype=torch.bool)
+            seen = torch.zeros(n, dtype=torch.bool, device=f.device)
+            return torch.cat([f, f.new_zeros(n, m.cfg.student_dim)], 1), seen
         index = batch.frustum_index()
         out = m(batch.feats, batch.coords, batch.knn, index, sample_idx=batch.sample_idx)
         grid_xy = grid_coords_from_uv(batch.uv.to(out.patches.dtype), self.patch_size)

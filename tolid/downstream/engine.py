@@ -96,7 +96,9 @@ def extract_features(
         meta = batch.meta[0]
         assert batch.labels is not None
         out.append(
-            CachedSample(feats.float().contiguous(), batch.labels, meta["inverse"], meta["point_labels"])
+            CachedSample(
+                feats.float().cpu().contiguous(), batch.labels, meta["inverse"], meta["point_labels"]
+            )
         )
     return out
 
@@ -192,7 +194,7 @@ def evaluate(
     for start in range(0, len(corpus), batch_size):
         batch = load_batch(corpus, range(start, min(start + batch_size, len(corpus))), None, None)
         feats, _ = deploy(batch)
-        pred = head(feats.T.unsqueeze(0))[0].argmax(0)
+        pred = head(feats.T.unsqueeze(0))[0].argmax(0).cpu()
         offsets = batch.point_offsets.tolist()
         for s, meta in enumerate(batch.meta):
             voxel_pred = pred[offsets[s] : offsets[s + 1]].numpy()
@@ -207,8 +209,9 @@ def evaluate_cached(
 ) -> ConfusionMatrix:
     """:func:`evaluate` on cached evaluation features (:func:`extract_features` with ``training=False``)."""
     head.eval()
+    dev = next(head.parameters()).device
     cm = ConfusionMatrix(num_classes)
     for s in cache:
-        pred = head(s.feats.T.unsqueeze(0))[0].argmax(0).numpy()
+        pred = head(s.feats.to(dev).T.unsqueeze(0))[0].argmax(0).cpu().numpy()
         cm.update(pred[s.inverse], s.point_labels)
     return _check_any(cm, label, class_set)

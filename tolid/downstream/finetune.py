@@ -60,20 +60,22 @@ def run_finetune(
         torch.set_num_threads(cfg.threads)
     subset, percent = labelled_split(train, labels, out, split_file, cfg.seed)
     # a copy: finetuning must not change the backbone other tasks may still use
-    deploy = DeploymentModel(copy.deepcopy(backbone.model), lift or backbone.model.cfg.lift, frozen=False)
+    dev = cfg.torch_device()
+    model = copy.deepcopy(backbone.model).to(dev)
+    deploy = DeploymentModel(model, lift or backbone.model.cfg.lift, frozen=False)
     deploy.tolid.requires_grad_(True)
     for name, p in deploy.tolid.named_parameters():
         if name.startswith(UNUSED_IN_DEPLOYMENT):
             p.requires_grad_(False)
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(cfg.seed)
-        head = make_head("seg", deploy.out_channels, train.num_classes)
+        head = make_head("seg", deploy.out_channels, train.num_classes).to(dev)
 
     def forward(positions: list[int], epoch: int):
         batch = load_batch(subset, positions, epoch, cfg)
         feats, _ = deploy(batch)
         assert batch.labels is not None
-        return head(feats.T.unsqueeze(0))[0].T, batch.labels
+        return head(feats.T.unsqueeze(0))[0].T, batch.labels.to(dev)
 
     groups = [
         {"params": list(head.parameters()), "lr": cfg.lr},

@@ -24,9 +24,13 @@ from .results import TaskResult, write_results
 __all__ = ["train_frozen_head", "run_probe", "deployment"]
 
 
-def deployment(backbone: Backbone, lift: str | None = None, frozen: bool = True) -> DeploymentModel:
-    """The deployment model of ``backbone`` (lifting from ``lift`` or the backbone's configuration)."""
-    return DeploymentModel(backbone.model, lift or backbone.model.cfg.lift, frozen=frozen)
+def deployment(
+    backbone: Backbone, lift: str | None = None, frozen: bool = True, device: torch.device | None = None
+) -> DeploymentModel:
+    """The deployment model of ``backbone`` (lifting from ``lift`` or the backbone's configuration), moved
+    to ``device`` (the backbone's model moves with it)."""
+    deploy = DeploymentModel(backbone.model, lift or backbone.model.cfg.lift, frozen=frozen)
+    return deploy.to(device) if device is not None else deploy
 
 
 def train_frozen_head(
@@ -50,16 +54,18 @@ def train_frozen_head(
         pick = torch.randperm(len(s.labels))[: cfg.max_points]  # seeded per step by fit()
         return s.feats[pick], s.labels[pick]
 
+    dev = next(head.parameters()).device
+
     def forward(positions: list[int], epoch: int):
         if cache is not None:
             parts = [take(cache[p]) for p in positions]
-            feats = torch.cat([f for f, _ in parts])
-            labels = torch.cat([lab for _, lab in parts])
+            feats = torch.cat([f for f, _ in parts]).to(dev)
+            labels = torch.cat([lab for _, lab in parts]).to(dev)
         else:
             batch = load_batch(train, positions, epoch, cfg)
             feats, _ = deploy(batch)
             assert batch.labels is not None
-            labels = batch.labels
+            labels = batch.labels.to(dev)
         return head(feats.T.unsqueeze(0))[0].T, labels
 
     groups = [{"params": [p for p in head.parameters() if p.requires_grad], "lr": cfg.lr}]
@@ -77,8 +83,9 @@ def run_probe(
     """Linear probing of ``backbone`` trained on ``train``, evaluated on ``val`` (same class set)."""
     if train.class_set != val.class_set:
         raise ValueError("train and val must use the same class set")
-    deploy = deployment(backbone, lift)
-    head = make_head("linear", deploy.out_channels, train.num_classes)
+    dev = cfg.torch_device()
+    deploy = deployment(backbone, lift, device=dev)
+    head = make_head("linear", deploy.out_channels, train.num_classes).to(dev)
     records = train_frozen_head(deploy, head, train, cfg, f"probe {train.label}")
     cm = evaluate(deploy, head, val)
     info = {

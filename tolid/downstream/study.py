@@ -208,7 +208,8 @@ def _probe_matrix(
 ) -> dict[str, dict[str, list[float]]]:
     """``miou[train rig][val rig]`` = one value per probe seed (``cfg.seed + k``); frozen features are
     extracted once (without augmentation) and shared by the seeds."""
-    deploy = deployment(backbone)
+    dev = cfg.torch_device()
+    deploy = deployment(backbone, device=dev)
     val_cache = {b: extract_features(deploy, corpus) for b, corpus in vals.items()}
     out: dict[str, dict[str, list[float]]] = {}
     for a, train in trains.items():
@@ -218,7 +219,7 @@ def _probe_matrix(
             c = replace(cfg, seed=cfg.seed + k)
             with torch.random.fork_rng(devices=[]):
                 torch.manual_seed(c.seed)
-                head = make_head("linear", deploy.out_channels, train.num_classes)
+                head = make_head("linear", deploy.out_channels, train.num_classes).to(dev)
             train_frozen_head(deploy, head, train, c, f"probe {a} seed {c.seed}", cache=train_cache)
             for b, cache in val_cache.items():
                 cm = evaluate_cached(head, cache, train.num_classes, vals[b].label, train.class_set)
