@@ -67,6 +67,10 @@ class StudySettings:
         probe_rig: the fixed camera rig of the deployment model.
         workers: generator worker processes.
         frame_rate: generator frame rate (None: the LiDARs' rate); lower spreads frames over the scene.
+        camera_scale: render the rigs' cameras at this fraction of their resolution (intrinsics scaled
+            with it; None: full size). Images only feed the pretraining teacher (crops resized to the
+            model input, 56 px in ``tiny``), so this saves rendering time without changing the LiDAR or
+            any camera geometry; the scaled rig specs are written to ``STUDY/rigs/``.
     """
 
     rigs: tuple[str, ...] = ("nuscenes", "semantickitti", "pandasetgt")
@@ -85,12 +89,13 @@ class StudySettings:
     probe_rig: str = DEFAULT_RIG
     workers: int = 1
     frame_rate: float | None = 2.0
+    camera_scale: float | None = None
 
 
 STUDY_PRESETS: dict[str, StudySettings] = {
     "tiny": StudySettings(
-        train_scenes=2,
-        val_scenes=1,
+        train_scenes=3,
+        val_scenes=2,
         frames=4,
         pretrain="tiny",
         pretrain_overrides=(
@@ -105,6 +110,7 @@ STUDY_PRESETS: dict[str, StudySettings] = {
         probe="tiny",
         probe_overrides=("epochs=40",),
         workers=2,
+        camera_scale=0.25,
     ),
     "paper": StudySettings(
         train_scenes=40,
@@ -164,6 +170,25 @@ def _rig_names(rigs: tuple[str, ...]) -> list[str]:
     if len(set(names)) != len(names):
         raise UserError(f"--rig: two rigs share a name ({', '.join(names)})")
     return names
+
+
+def _scaled_rigs(s: StudySettings, out: Path) -> StudySettings:
+    """``s`` with its rigs replaced by camera-scaled copies written to ``out/rigs`` (same rig names)."""
+    if not s.camera_scale or s.camera_scale == 1.0:
+        return s
+    if not 0 < s.camera_scale <= 1:
+        raise UserError(f"camera_scale {s.camera_scale}: expected a fraction in (0, 1]")
+    from tolid_sim.camera import scale_rig
+    from tolid_sim.spec import dump_rig, load_rig
+
+    paths = []
+    for r in s.rigs:
+        rig = scale_rig(load_rig(r), s.camera_scale)
+        path = out / "rigs" / f"{rig.name}.yaml"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        dump_rig(rig, path)
+        paths.append(str(path))
+    return replace(s, rigs=tuple(paths))
 
 
 def _generate_split(s: StudySettings, out: Path, seed: int, scenes: int) -> dict[str, Any]:
@@ -266,9 +291,10 @@ def run_study(
         ", ".join(rigs),
     )
     make = make_corpora or _generate_split
+    gen_s = _scaled_rigs(s, out) if make_corpora is None else s
     gen = {
-        "train": make(s, train_root, s.seed, s.train_scenes),
-        "val": make(s, val_root, s.seed + VAL_SEED_OFFSET, s.val_scenes),
+        "train": make(gen_s, train_root, s.seed, s.train_scenes),
+        "val": make(gen_s, val_root, s.seed + VAL_SEED_OFFSET, s.val_scenes),
     }
     seconds["generate"] = time.perf_counter() - tic
     pre_overrides = [*s.pretrain_overrides, f"seed={s.seed}"]

@@ -1,9 +1,7 @@
 """`tolid study` on a minimal setting writes a complete report.
 
-The corpora come from the analytic synthetic writer (:func:`tolid.data.synthetic.write_synthetic_corpus`,
-the real nuScenes writer, same scenes for both rigs) instead of the simulator: one simulated frame of the
-three rigs takes about a minute on two CPU cores (full-size camera renders), which alone would exceed this
-test's time budget. The simulator path is the same code from ``make_corpora`` on.
+The minimal study runs the real pipeline (simulator, pretraining, probes) at the smallest size: two rigs,
+one train and one val scene of a small urban recipe, one frame each, cameras rendered at 1/10 resolution.
 """
 
 from __future__ import annotations
@@ -12,42 +10,55 @@ import dataclasses
 import json
 from pathlib import Path
 
-from tolid.data.synthetic import write_synthetic_corpus
-from tolid.downstream.study import STUDY_PRESETS, StudySettings, run_study
+import yaml
 
-BEAMS = {"nuscenes": 16, "semantickitti": 32}  # two "sensors" of different vertical resolution
+from tolid.downstream.study import STUDY_PRESETS, run_study
+from tolid_sim.scene.recipe import load_recipe
+
+REPO = Path(__file__).resolve().parents[3]
 
 
-def synthetic_maker(s: StudySettings, split: Path, seed: int, scenes: int) -> dict:
-    for rig in s.rigs:
-        write_synthetic_corpus(split / rig, scenes=scenes, frames=s.frames, cameras=2, image_scale=0.05,
-                               beams=BEAMS[rig], columns=120, max_range=30.0, seed=seed)  # fmt: skip
-    return {"synthetic": True}
+def small_recipe(folder: Path) -> str:
+    """The urban recipe on a 140 m square with 70 m blocks (faster to build)."""
+    recipe = load_recipe("urban").model_dump(mode="json")
+    recipe.update(name="urban_small", extent=[140.0, 140.0])
+    recipe["roads"]["block"] = [70.0, 70.0]
+    for asset in recipe["assets"]:
+        asset["file"] = str(REPO / "scenes" / asset["file"])
+    path = folder / "urban_small.yaml"
+    path.write_text(yaml.safe_dump(recipe))
+    return str(path)
 
 
 def test_minimal_study_writes_complete_report(tmp_path: Path):
+    tiny = STUDY_PRESETS["tiny"]
     s = dataclasses.replace(
-        STUDY_PRESETS["tiny"], rigs=("nuscenes", "semantickitti"), train_scenes=1, val_scenes=1, frames=2,
-        pretrain_overrides=STUDY_PRESETS["tiny"].pretrain_overrides + ("max_steps=2",),
-        probe_overrides=("epochs=2",),
+        tiny, rigs=("nuscenes", "semantickitti"), scene=small_recipe(tmp_path), train_scenes=1, val_scenes=1,
+        frames=1, workers=1, camera_scale=0.1, pretrain_overrides=(*tiny.pretrain_overrides, "max_steps=2"),
+        probe_overrides=("epochs=2",), probe_seeds=2,
     )  # fmt: skip
-    result = run_study(s, tmp_path / "study", "tolid study (test)", make_corpora=synthetic_maker)
     out = tmp_path / "study"
+    result = run_study(s, out, "tolid study (test)")
     assert result.backbones == ["random-init", "pretrained (all)"]
     for name in result.backbones:
         m = result.matrix(name)
         assert m.shape == (2, 2) and ((m >= 0) & (m <= 1)).all()
+        assert result.seed_matrices(name).shape == (2, 2, 2)
     report = (out / "report.md").read_text()
     for text in ("## Verdict", "## random-init", "## pretrained (all)", "minus random-init", "heatmap.png",
-                 "| **nuscenes** |", "Command: `tolid study (test)`", "Wall time"):  # fmt: skip
+                 "| **nuscenes** |", "| **semantickitti** |", "Command: `tolid study (test)`", "Wall time",
+                 "- whole matrix: ", "- in-domain ", "- cross-sensor ", "2 paired probe seeds"):  # fmt: skip
         assert text in report, text
     assert any(v in report for v in ("Pretraining helped", "Pretraining hurt", "No clear effect"))
-    for text in ("- whole matrix: ", "- in-domain ", "- cross-sensor ", "3 paired probe seeds"):
-        assert text in report, text
     assert (out / "heatmap.png").stat().st_size > 1000
     record = json.loads((out / "results.json").read_text())
-    assert set(record["miou"]) == set(result.backbones)
+    assert set(record["miou"]) == set(result.backbones) and "miou_per_seed" in record
+    for split in ("train", "val"):
+        for rig in s.rigs:
+            assert json.loads((out / "corpora" / split / rig / "manifest.json").read_text())["complete"]
+    assert (out / "rigs" / "nuscenes.yaml").is_file()  # the camera-scaled rig actually generated
     assert (out / "pretrain" / "all" / "checkpoints").is_dir()
-    # a rerun resumes: corpora and pretraining are reused, the matrices are the same
-    again = run_study(s, out, None, make_corpora=lambda *a: {"skipped": True})
+    # a rerun reuses the corpora and the finished pretraining, and gives the same matrices
+    again = run_study(s, out, None)
     assert again.miou == result.miou
+    assert again.seconds["generate"] < result.seconds["generate"]
