@@ -48,11 +48,13 @@ PIXEL_PITCH_M = 3e-6
 FAR_EMPTY_FRACTION = 0.999
 """Depth beyond this fraction of the far plane distance reads as "no surface"."""
 
-QUALITY = {  # quality -> (offscreen multisamples, shadow map size)
-    "low": (0, 1024),
-    "medium": (4, 2048),
-    "high": (8, 4096),
+QUALITY = {  # quality -> (offscreen multisamples, shadow map size, slices around curved primitives)
+    "low": (0, 1024, 12),
+    "medium": (4, 2048, 16),
+    "high": (8, 4096, 28),
 }
+"""Rendering cost on llvmpipe grows with the triangles drawn: the tessellation of spheres, capsules,
+cylinders and ellipsoids (``numslices``, ``numstacks`` = slices / 2) is part of the quality setting."""
 
 
 class RenderBackendError(UserError):
@@ -214,9 +216,11 @@ def _add_rig_cameras(spec: mujoco.MjSpec, rig: RigSpec) -> None:
     g = spec.visual.global_
     g.offwidth = max(int(g.offwidth), max_w)
     g.offheight = max(int(g.offheight), max_h)
-    samples, shadow = QUALITY[rig.render.quality]
+    samples, shadow, slices = QUALITY[rig.render.quality]
     spec.visual.quality.offsamples = samples
     spec.visual.quality.shadowsize = shadow
+    spec.visual.quality.numslices = slices
+    spec.visual.quality.numstacks = slices // 2
 
 
 def compile_for_rig(scene: core.Scene, rig: RigSpec) -> core.CompiledScene:

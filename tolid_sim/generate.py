@@ -161,9 +161,11 @@ def _writer(job: Job, rig: RigSpec, root: Path):
 _progress_queue: Any = None
 
 
-def _init_worker(q: Any) -> None:
+def _init_worker(q: Any, render_threads: int) -> None:
     global _progress_queue
     _progress_queue = q
+    # Mesa's llvmpipe rasterises with one thread per core by default: split the cores between workers
+    os.environ.setdefault("LP_NUM_THREADS", str(render_threads))
 
 
 def run_unit(
@@ -383,7 +385,10 @@ def generate(job: Job, out: Path, workers: int = 1, progress: bool = True) -> di
             ctx = mp.get_context("spawn")
             q = ctx.Manager().Queue()
             with cf.ProcessPoolExecutor(
-                workers, mp_context=ctx, initializer=_init_worker, initargs=(q,)
+                workers,
+                mp_context=ctx,
+                initializer=_init_worker,
+                initargs=(q, max(1, (os.cpu_count() or 1) // workers)),
             ) as pool:
                 futures = [pool.submit(run_unit, job, str(out), s, frames, 1) for s, frames in units]
                 pending = set(futures)
