@@ -28,6 +28,7 @@ from .poses import poser_of
 from .rays import BLOCK, RayHits, SweepHits, SweepRays
 
 try:
+    from embreex import rtcore as _rtc
     from embreex import rtcore_scene as _rtcs
     from embreex.mesh_construction import TriangleMesh as _EmbreeTriangles
 
@@ -41,6 +42,18 @@ _MIN_CHUNK = 4096  # rays per thread below which one thread traces alone
 _FAR = np.float32(1e30)
 
 
+_DEVICE = None
+
+
+def _shared_device():
+    """One Embree device per process: embreex makes a new device per scene otherwise, and a process
+    that creates about a thousand of them crashes (seen with embreex 4.4 in long generator runs)."""
+    global _DEVICE
+    if _DEVICE is None:
+        _DEVICE = _rtc.EmbreeDevice()
+    return _DEVICE
+
+
 class EmbreeMesh:
     """One Embree scene over a :class:`TriMesh`; :meth:`trace` returns (dist, geom, normal)."""
 
@@ -52,7 +65,7 @@ class EmbreeMesh:
         self._geom_of_prim = np.append(self.tri_geom, np.int32(-1))  # primID -1 (miss) -> geom -1
         self.empty = mesh.n_triangles == 0
         if not self.empty:
-            self.scene = _rtcs.EmbreeScene(robust=robust)
+            self.scene = _rtcs.EmbreeScene(device=_shared_device(), robust=robust)
             _EmbreeTriangles(
                 self.scene,
                 np.ascontiguousarray(mesh.vertices, dtype=np.float32),
