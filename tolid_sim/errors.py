@@ -9,6 +9,10 @@ from pathlib import Path
 from typing import Any
 
 import yaml
+from pydantic import ValidationError
+
+_TYPE_NAMES = ("float", "int", "str", "bool")
+_WRONG_BRANCH = ("model_type", "list_type", "dict_type", "tuple_type")
 
 
 class UserError(Exception):
@@ -39,3 +43,39 @@ def load_yaml_file(path: str | Path) -> Any:
         where = f" line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
         problem = getattr(err, "problem", None) or "invalid YAML"
         raise SpecError(f"{path}:{where}: YAML syntax error: {problem}") from None
+
+
+def _field_path(loc: tuple[int | str, ...]) -> str:
+    """``lidars[0].beams.elevation_deg`` from a pydantic location, without union-branch tags."""
+    out = ""
+    for part in loc:
+        if isinstance(part, int):
+            out += f"[{part}]"
+            continue
+        text = str(part)
+        # pydantic names the union member it tried (a model class, ``list[...]``, ``function-...``)
+        if (
+            text[:1].isupper()
+            or text.startswith(("function-", "list[", "tuple[", "dict["))
+            or text in _TYPE_NAMES
+        ):
+            continue
+        out += ("." if out else "") + text
+    return out or "(top level)"
+
+
+def format_validation_error(err: ValidationError, source: str, hint: str = "") -> str:
+    """One line ``source: field.path: what is wrong`` for the most specific of ``err``'s errors.
+
+    Union branches each report an error; the deepest one that is not about a different branch's type
+    wins. ``hint`` tells where the accepted fields are documented (for unknown keys).
+    """
+    errors = err.errors(include_url=False)
+    best = max(errors, key=lambda e: (e["type"] not in _WRONG_BRANCH, len(e["loc"])))
+    msg = best["msg"].removeprefix("Value error, ")
+    if best["type"] == "extra_forbidden":
+        msg = "unknown key (check its spelling" + (f"; {hint}" if hint else "") + ")"
+    elif best["type"] == "missing":
+        msg = "missing required field"
+    more = f" (+{len(errors) - 1} more)" if len(errors) > 1 else ""
+    return f"{source}: {_field_path(best['loc'])}: {msg}{more}"

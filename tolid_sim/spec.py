@@ -26,7 +26,7 @@ from pydantic import (
 )
 
 from . import geometry
-from .errors import SpecError, load_yaml_file
+from .errors import SpecError, format_validation_error, load_yaml_file
 
 
 class _Strict(BaseModel):
@@ -402,37 +402,6 @@ class RigSpec(_Strict):
         return hashlib.sha256(canon.encode()).hexdigest()
 
 
-def _loc(loc: tuple[int | str, ...]) -> str:
-    out = ""
-    for part in loc:
-        if isinstance(part, int):
-            out += f"[{part}]"
-        elif part in ("PinholeIntrinsics", "FovIntrinsics", "UniformBeams") or part.startswith(
-            ("list[", "function-")
-        ):
-            continue  # union member names are noise to a user
-        else:
-            out += ("." if out else "") + part
-    return out or "(top level)"
-
-
-def format_validation_error(err: ValidationError, source: str) -> str:
-    """One line: ``source: field.path: what is wrong`` for the most specific error."""
-    errors = err.errors(include_url=False)
-    # Union branches each report; prefer the error with the deepest location not about a wrong type
-    # of a different branch.
-    best = max(
-        errors, key=lambda e: (e["type"] not in ("model_type", "list_type", "dict_type"), len(e["loc"]))
-    )
-    msg = best["msg"].removeprefix("Value error, ")
-    if best["type"] == "extra_forbidden":
-        msg = "unknown key (check its spelling; see sensors/*.yaml for the accepted fields)"
-    elif best["type"] == "missing":
-        msg = "missing required field"
-    more = f" (+{len(errors) - 1} more)" if len(errors) > 1 else ""
-    return f"{source}: {_loc(best['loc'])}: {msg}{more}"
-
-
 def load_rig_dict(data: Any, source: str = "<spec>") -> RigSpec:
     """Validate a parsed YAML mapping; :class:`SpecError` with a one-line message on any problem."""
     if not isinstance(data, dict):
@@ -442,7 +411,9 @@ def load_rig_dict(data: Any, source: str = "<spec>") -> RigSpec:
     try:
         return RigSpec.model_validate(data)
     except ValidationError as err:
-        raise SpecError(format_validation_error(err, source)) from None
+        raise SpecError(
+            format_validation_error(err, source, "see sensors/*.yaml for the accepted fields")
+        ) from None
 
 
 def load_rig(path_or_preset: str | Path) -> RigSpec:

@@ -28,6 +28,8 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from .state import state_dict_mismatch
+
 __all__ = [
     "ViTConfig",
     "VIT_CONFIGS",
@@ -411,23 +413,11 @@ def load_vit_checkpoint(model: DinoVisionTransformer, checkpoint: str | Path) ->
     if not path.is_file():
         raise FileNotFoundError(f"ViT checkpoint not found: {path} (architecture {model.cfg.name})")
     state = _unwrap_state_dict(torch.load(path, map_location="cpu", weights_only=True), path)
-    expected = model.state_dict()
-    missing = [k for k in expected if k not in state]
-    unexpected = [k for k in state if k not in expected]
-    shapes = [
-        f"{k}: checkpoint {tuple(state[k].shape)} vs model {tuple(v.shape)}"
-        for k, v in expected.items()
-        if k in state and tuple(state[k].shape) != tuple(v.shape)
-    ]
-    if missing or unexpected or shapes:
-        parts = [f"checkpoint {path} does not match architecture {model.cfg.name}"]
-        if missing:
-            parts.append(f"missing keys ({len(missing)}): {missing[:5]}")
-        if unexpected:
-            parts.append(f"unexpected keys ({len(unexpected)}): {unexpected[:5]}")
-        if shapes:
-            parts.append(f"shape mismatches ({len(shapes)}): {shapes[:5]}")
-        raise ValueError("; ".join(parts))
+    parts = state_dict_mismatch(model.state_dict(), state)
+    if parts:
+        raise ValueError(
+            "; ".join([f"checkpoint {path} does not match architecture {model.cfg.name}", *parts])
+        )
     model.load_state_dict(state, strict=True)
 
 

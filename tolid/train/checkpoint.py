@@ -16,6 +16,7 @@ from typing import Any
 import torch
 from torch import nn
 
+from tolid.models.state import state_dict_mismatch
 from tolid_sim.errors import UserError
 
 __all__ = [
@@ -81,20 +82,6 @@ def load_checkpoint(path: str | Path) -> dict[str, Any]:
 
 def check_state_dict(module: nn.Module, state: dict[str, torch.Tensor], what: str) -> None:
     """UserError naming the differing keys when ``state`` does not fit ``module``'s architecture."""
-    expected = module.state_dict()
-    missing = [k for k in expected if k not in state]
-    unexpected = [k for k in state if k not in expected]
-    shapes = [
-        f"{k} {tuple(state[k].shape)} vs {tuple(v.shape)}"
-        for k, v in expected.items()
-        if k in state and tuple(state[k].shape) != tuple(v.shape)
-    ]
-    if missing or unexpected or shapes:
-        parts = [f"{what} does not match the model architecture"]
-        if missing:
-            parts.append(f"missing keys ({len(missing)}): {', '.join(missing[:5])}")
-        if unexpected:
-            parts.append(f"unexpected keys ({len(unexpected)}): {', '.join(unexpected[:5])}")
-        if shapes:
-            parts.append(f"shape mismatches checkpoint vs model ({len(shapes)}): {'; '.join(shapes[:5])}")
-        raise UserError("; ".join(parts))
+    parts = state_dict_mismatch(module.state_dict(), state)
+    if parts:
+        raise UserError("; ".join([f"{what} does not match the model architecture", *parts]))

@@ -22,8 +22,7 @@ from tolid.data.corpus import CorpusSpec
 from tolid.data.dataset import PipelineConfig
 from tolid.models import TolidConfig, WaffleIronGrids
 from tolid.models.vit import VIT_CONFIGS
-from tolid_sim.errors import UserError, load_yaml_file
-from tolid_sim.spec import format_validation_error
+from tolid_sim.errors import UserError, format_validation_error, load_yaml_file
 
 __all__ = [
     "PretrainConfig",

@@ -29,7 +29,7 @@ from pydantic import (
 )
 
 from ..classes import SIM_INDEX
-from ..errors import SpecError, load_yaml_file
+from ..errors import SpecError, format_validation_error, load_yaml_file
 
 USD_SUFFIXES = (".usd", ".usda", ".usdc", ".usdz")
 MESH_SUFFIXES = (".obj", ".stl", ".ply", ".glb", ".gltf", ".off")
@@ -535,33 +535,6 @@ class Recipe(_Strict):
         return sorted(out)
 
 
-def _loc(loc: tuple[int | str, ...]) -> str:
-    out = ""
-    for part in loc:
-        if isinstance(part, int):
-            out += f"[{part}]"
-        elif str(part).startswith(("function-", "tuple[", "list[")) or part in ("float", "int", "str"):
-            continue
-        else:
-            out += ("." if out else "") + str(part)
-    return out or "(top level)"
-
-
-def format_recipe_error(err: ValidationError, source: str) -> str:
-    """One line: ``source: field.path: what is wrong``."""
-    errors = err.errors(include_url=False)
-    best = max(
-        errors, key=lambda e: (e["type"] not in ("model_type", "tuple_type", "list_type"), len(e["loc"]))
-    )
-    msg = best["msg"].removeprefix("Value error, ")
-    if best["type"] == "extra_forbidden":
-        msg = "unknown key (check its spelling; see scenes/*.yaml for the accepted fields)"
-    elif best["type"] == "missing":
-        msg = "missing required field"
-    more = f" (+{len(errors) - 1} more)" if len(errors) > 1 else ""
-    return f"{source}: {_loc(best['loc'])}: {msg}{more}"
-
-
 def load_recipe_dict(data: Any, source: str = "<recipe>", base_dir: str | Path = ".") -> Recipe:
     """Validate a parsed YAML mapping; :class:`SpecError` with a one-line message on any problem."""
     if not isinstance(data, dict):
@@ -573,7 +546,9 @@ def load_recipe_dict(data: Any, source: str = "<recipe>", base_dir: str | Path =
     try:
         return Recipe.model_validate({**data, "base_dir": str(base_dir)})
     except ValidationError as err:
-        raise SpecError(format_recipe_error(err, source)) from None
+        raise SpecError(
+            format_validation_error(err, source, "see scenes/*.yaml for the accepted fields")
+        ) from None
 
 
 def load_recipe(name_or_path: str | Path | Recipe) -> Recipe:
