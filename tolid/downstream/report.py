@@ -185,7 +185,7 @@ def write_report(result: StudyResult) -> Path:
     lines += [
         "",
         "The standard error covers only the probes' own randomness (head initialisation, point draws); with "
-        "a handful of val frames from one scene the scene-to-scene variation is larger, so read small "
+        "few val frames from few scenes the scene-to-scene variation is larger, so read small "
         "differences as noise.",
         "",
     ]
