@@ -44,8 +44,11 @@ test: system-packages $(STAMP) $(DEVKIT_STAMP)
 	$(VENV)/bin/ruff check tolid_sim tolid tests bench
 	$(VENV)/bin/pytest -q tests
 
+# The main job at its smallest size: corpora for three rigs over the same urban scenes, one tiny
+# pretraining, and the cross-sensor probe matrix (random init vs pretrained), ending with the report.
 demo: system-packages $(STAMP)
-	$(VENV)/bin/tolid-sim demo
+	$(VENV)/bin/tolid study --rig nuscenes --rig semantickitti --rig pandasetgt --scene urban \
+	    --out out/study_tiny --config tiny
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check tolid_sim tolid tests bench
