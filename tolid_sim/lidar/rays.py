@@ -102,28 +102,22 @@ class RayCaster(Protocol):
 
     def prepare(self, compiled: CompiledScene) -> None:
         """Build everything static (acceleration structures) for ``compiled``."""
-        ...
 
     def set_threads(self, threads: int) -> None:
         """Use ``threads`` threads from now on."""
-        ...
 
     def update(self, data: mujoco.MjData) -> None:
         """Take the poses of the moving geoms from ``data`` (after ``compiled.set_time``) for :meth:`cast`."""
-        ...
 
     def cast(self, origins: np.ndarray, dirs: np.ndarray, max_range: float = np.inf) -> RayHits:
         """First hits of rays ``origins (R, 3)`` + t · ``dirs (R, 3)`` (unit, world frame) against the
         scene as posed by the last :meth:`update`, the ego body included."""
-        ...
 
     def cast_sweep(self, rays: SweepRays) -> SweepHits:
         """All rays of a (rolling) sweep, each column against the agents at its slice's poses."""
-        ...
 
     def ego_distances(self, rays: SweepRays) -> np.ndarray:
         """(C, M) distance along each ray of a whole sweep to the ego body (inf if never), cached."""
-        ...
 
 
 BLOCK = 32

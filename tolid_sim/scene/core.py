@@ -35,11 +35,9 @@ class Trajectory(Protocol):
 
     def pose(self, t: np.ndarray | float) -> np.ndarray:
         """(..., 4, 4) ``T_world_from_body`` at times ``t`` of shape (...)."""
-        ...
 
     def velocity(self, t: np.ndarray | float) -> np.ndarray:
         """(..., 3) world-frame linear velocity of the body origin, m/s."""
-        ...
 
 
 @dataclass(frozen=True)

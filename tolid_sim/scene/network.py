@@ -14,6 +14,7 @@ height. Rectangles are ``(cx, cy, hx, hy, yaw)`` footprints in the xy plane (m, 
 from __future__ import annotations
 
 import math
+from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -99,8 +100,11 @@ class Strip:
 
 
 @dataclass
-class Network:
-    """What a layout gives the builder: static parts and the places where things go."""
+class Network(ABC):
+    """What a layout gives the builder: static parts and the places where things go.
+
+    Layouts (grid, ring) implement the abstract queries below.
+    """
 
     recipe: Recipe
     parts: list[Part] = field(default_factory=list)
@@ -128,24 +132,24 @@ class Network:
         """Open ground for vegetation: (x0, x1, y0, y1, kind), kind 'park', 'plaza', 'yard' or 'wild'."""
         return []
 
-    def structures(self, rng: np.random.Generator, dressing: Any) -> None:
-        """Layout-specific walls, rails and noise walls added to ``dressing``."""
+    def structures(self, rng: np.random.Generator, dressing: Any) -> None:  # noqa: B027 - optional hook
+        """Layout-specific walls, rails and noise walls added to ``dressing`` (none by default)."""
 
+    @abstractmethod
     def clearance(self, xy: np.ndarray) -> np.ndarray:
         """(...) distance (m) from points (..., 2) to the nearest road edge; negative on a road."""
-        raise NotImplementedError
 
+    @abstractmethod
     def ground_z(self, xy: np.ndarray) -> np.ndarray:
         """(...) ground height (m) at points (..., 2): 0 on roads, the curb height beside them."""
-        raise NotImplementedError
 
+    @abstractmethod
     def ego_loop(self, rng: np.random.Generator) -> tuple[LanePath, str]:
         """A closed lane path for the ego and its lane key."""
-        raise NotImplementedError
 
+    @abstractmethod
     def vehicle_loop(self, rng: np.random.Generator, large: bool) -> tuple[LanePath, str]:
         """A closed lane path for another vehicle (``large``: trucks, buses) and its lane key."""
-        raise NotImplementedError
 
     def walk_loop(self, rng: np.random.Generator) -> LanePath | None:
         """A closed walking path along sidewalks and crosswalks (None when the layout has none)."""

@@ -48,10 +48,8 @@ def test_other_bad_input(tmp_path: Path):
 
 
 def test_cli_prints_one_line_error(tmp_path: Path, capsys: pytest.CaptureFixture[str]):
-    from tolid.cli import COMMANDS, main
+    from tolid.cli import main
 
-    if "probe" not in COMMANDS or not COMMANDS["probe"][0].startswith("tolid.downstream"):
-        pytest.skip("probe is not registered in tolid.cli yet")
     (tmp_path / "run").mkdir()
     code = main(["probe", "--run", str(tmp_path / "run"), "--train", f"nuscenes:{tmp_path}", "--val",
                  f"nuscenes:{tmp_path}"])  # fmt: skip
