@@ -111,7 +111,7 @@ class EmbreeMesh:
         tf = np.concatenate([o["tfar"] for o in outs]) if len(outs) > 1 else outs[0]["tfar"]
         ng = np.concatenate([o["Ng"] for o in outs]) if len(outs) > 1 else outs[0]["Ng"]
         tf[prim < 0] = np.inf
-        return tf, self._geom_of_prim[prim], ng
+        return tf, np.take(self._geom_of_prim, prim), ng  # np.take: faster than fancy indexing here
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -123,6 +123,22 @@ def _unit(v: np.ndarray) -> np.ndarray:
 
 def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2]
+
+
+def _rows_times(R: np.ndarray, v: np.ndarray, transpose: bool = False) -> np.ndarray:
+    """(n, 3) rows ``R[i][:, :3] @ v[i]`` (or ``R[i][:, :3].T @ v[i]``) for ``R (n, 3, >=3)``, ``v (n, 3)``.
+
+    Summed as (x·a + y·b) + z·c per output component, one contiguous-output 1-D pass per component:
+    the same arithmetic as broadcasting over (n, 3) slices, several times faster for small inner sizes.
+    """
+    out = np.empty((v.shape[0], 3), np.result_type(R.dtype, v.dtype))
+    x, y, z = v[:, 0], v[:, 1], v[:, 2]
+    for c in range(3):
+        if transpose:
+            np.add(R[:, 0, c] * x + R[:, 1, c] * y, R[:, 2, c] * z, out=out[:, c])
+        else:
+            np.add(R[:, c, 0] * x + R[:, c, 1] * y, R[:, c, 2] * z, out=out[:, c])
+    return out
 
 
 def _wrap(a: np.ndarray) -> np.ndarray:
@@ -420,10 +436,10 @@ class EmbreeBackend:
         Pb = np.take(flat, kb[col_block[k_idx]] * G + g_idx, axis=0)
         Pk = Pa + wk * (Pb - Pa)  # (n, 3, 4) body pose at the column's time
         cl = np.take(self._group_centre, g_idx, axis=0)
-        c_w = Pk[:, :, 0] * cl[:, 0:1] + Pk[:, :, 1] * cl[:, 1:2] + Pk[:, :, 2] * cl[:, 2:3] + Pk[:, :, 3]
+        c_w = _rows_times(Pk, cl) + Pk[:, :, 3]  # Pk[:, :, :3] @ cl + t
         rel = c_w - np.take(o_s, k_idx, axis=0)
         Rk = np.take(R_s, k_idx, axis=0)
-        p = Rk[:, 0, :] * rel[:, 0:1] + Rk[:, 1, :] * rel[:, 1:2] + Rk[:, 2, :] * rel[:, 2:3]  # R^T rel
+        p = _rows_times(Rk, rel, transpose=True)  # R^T rel
         r = self._group_radius[g_idx]
         keep, (elev, alpha, beta, half_w, inside) = _cone_test(
             p, r, rays.column_azimuth[k_idx], 0.0, 0.0, rays, details=True
@@ -456,11 +472,12 @@ class EmbreeBackend:
         o_rel = np.matmul((o_s[k_idx] - t_p)[:, None, :], R_p)[:, 0, :] - self._group_centre[g_idx]
         Rr = np.take(R_p.astype(np.float32), pair, axis=0)
         dw = np.take(rays.dirs_world.reshape(-1, 3), ray, axis=0)
-        d_l = Rr[:, 0, :] * dw[:, 0:1] + Rr[:, 1, :] * dw[:, 1:2] + Rr[:, 2, :] * dw[:, 2:3]
+        d_l = _rows_times(Rr, dw, transpose=True)
         oc = np.take(o_rel, pair, axis=0)
         b = _dot(oc, d_l)
-        rad = self._group_radius[g_idx[pair]]
-        disc = b * b - (_dot(oc, oc) - rad * rad)
+        rad = self._group_radius[g_idx]
+        c_sq = _dot(o_rel, o_rel) - rad * rad  # |oc|^2 - r^2: one per (column, body), gathered per ray
+        disc = b * b - np.take(c_sq, pair)
         root = np.sqrt(np.maximum(disc, 0.0))
         t0 = np.maximum(-b - root, 0.0)
         t1 = -b + root
@@ -482,7 +499,7 @@ class EmbreeBackend:
         geom[rw] = g_h[won]
         Rw = np.take(R_p, pair[won], axis=0).astype(np.float32)  # body rotation of each winning ray
         nl = n_h[won]
-        ng[rw] = Rw[:, :, 0] * nl[:, 0:1] + Rw[:, :, 1] * nl[:, 1:2] + Rw[:, :, 2] * nl[:, 2:3]
+        ng[rw] = _rows_times(Rw, nl)
 
     def ego_distances(self, rays: SweepRays) -> np.ndarray:
         """(C, M) distance from the sensor to the ego body along each ray (inf if never), cached."""

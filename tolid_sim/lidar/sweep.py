@@ -128,11 +128,12 @@ def simulate_sweep(
     ``MjData`` or geometry from the scene's trajectories); do not rely on its pose afterwards. Raises
     :class:`LidarError` for an empty pattern; warns (and returns an empty sweep) when no ray returns.
     """
-    pattern = pattern_of(lidar)
+    spec = _spec_of(lidar)
+    pattern = spec.pattern
     if pattern.n_columns * pattern.n_channels == 0:  # pragma: no cover - pattern_of raises first
         raise LidarError(f"LiDAR {lidar.name!r} fires no rays")
     caster = backend if isinstance(backend, RayCaster) else cached_backend(backend, compiled, threads)
-    T_el = lidar.T_ego_from_lidar() if T_ego_from_lidar is None else np.asarray(T_ego_from_lidar, float)
+    T_el = spec.T_ego_from_lidar if T_ego_from_lidar is None else np.asarray(T_ego_from_lidar, float)
     C, J = pattern.n_columns, pattern.n_channels
     t_end = float(t_end)
     t_start = t_end - pattern.period
@@ -149,9 +150,9 @@ def simulate_sweep(
     s_ids = np.arange(n_slices)
     mid = (np.searchsorted(col_slice, s_ids) + np.searchsorted(col_slice, s_ids, "right") - 1) // 2
 
-    dirs_s = _directions(lidar, pattern)  # (C, M, 3) sensor frame
+    dirs_s = spec.directions  # (C, M, 3) sensor frame
     dirs_w = np.matmul(dirs_s, T_ws[:, :3, :3].transpose(0, 2, 1).astype(np.float32))
-    az_off, el = pattern.ray_angles()
+    az_off, el = spec.ray_angles
     std = lidar.noise.range_std_m
     rays = SweepRays(
         T_world_from_sensor=T_ws,
@@ -165,12 +166,12 @@ def simulate_sweep(
         poser=poser_of(compiled),
         T_ego_from_sensor=T_el,
         max_range=lidar.range_m.max + 6.0 * std + 1e-3,
-        key=(lidar.model_dump_json(), T_el.tobytes()),
+        key=(spec.json, T_el.tobytes()),
     )
     # Random draws cover the full (C, J) grid, so they depend neither on which rays hit nor on threads.
     noise = realism.draw_noise(C * J, std, rng)
     uniform = realism.draw_uniform(C * J, lidar.drop, rng)
-    ctx = _Context(compiled, lidar, pattern, T_end, noise, uniform)
+    ctx = _Context(compiled, lidar, spec, pattern, T_end, noise, uniform)
     bounds = _chunks(C, caster.threads)
     if len(bounds) == 2:
         parts = [_returns(ctx, caster, rays)]
@@ -191,7 +192,9 @@ def simulate_sweep(
         ]
         pool = _pool(len(chunk_rays))
         parts = list(pool.map(lambda r: _returns(ctx, caster, r), chunk_rays))
-    out = {f: np.concatenate([p[f] for p in parts]) for f in parts[0] if not f.startswith("n_")}
+    # One part (one thread): its arrays are fresh and nobody else's, so they need no copy.
+    join = (lambda xs: xs[0]) if len(parts) == 1 else np.concatenate
+    out = {f: join([p[f] for p in parts]) for f in parts[0] if not f.startswith("n_")}
     counts = {f: sum(int(p[f]) for p in parts) for f in parts[0] if f.startswith("n_")}
     compensated = (not lidar.rolling) or lidar.motion_compensate
     sweep = LidarSweep(
@@ -240,6 +243,7 @@ def _pool(n: int) -> ThreadPoolExecutor:
 class _Context:
     compiled: CompiledScene
     lidar: LidarSpec
+    spec: _Spec
     pattern: BeamPattern
     T_end: np.ndarray
     noise: np.ndarray | None
@@ -268,7 +272,7 @@ def _returns(ctx: _Context, caster: RayCaster, rays: SweepRays) -> dict[str, np.
 
     hit_idx = np.flatnonzero(hit)  # everything below works on the N_hit returns only
     w_hit = hit_idx if win is None else win[hit_idx]
-    measured = d[hit_idx].astype(np.float32)
+    measured = d[hit_idx].astype(np.float32, copy=False)  # a fresh array: safe to add to
     if ctx.noise is not None:
         measured += ctx.noise[k0 * J : k1 * J][hit_idx]
     lo, hi = lidar.range_m.min, lidar.range_m.max
@@ -300,17 +304,18 @@ def _returns(ctx: _Context, caster: RayCaster, rays: SweepRays) -> dict[str, np.
     compensated = (not lidar.rolling) or lidar.motion_compensate
     if n_sub == 1 and lidar.rolling and compensated:
         # p_end = R_end^T (r · d_world + o_column - o_end): rows of the world directions gathered above.
-        v_fin = np.take(v, final, axis=0)
+        v_fin = np.take(v, final, axis=0).T
         shift = (T_ws[:, :3, 3] - T_end[:3, 3]).astype(np.float32)
-        w = v_fin * r[:, None] + np.take(shift, k, axis=0)
+        s_fin = np.take(shift, k, axis=0).T
+        # w = v_fin * r + shift, one contiguous component at a time (the same arithmetic, faster).
+        x, y, z = (v_fin[c] * r + s_fin[c] for c in range(3))
         # The 3x3 product column by column: a BLAS call here would spin up OpenBLAS threads.
         R = T_end[:3, :3].astype(np.float32)
-        x, y, z = w[:, 0], w[:, 1], w[:, 2]
-        pts = np.empty_like(w)
+        pts = np.empty((x.shape[0], 3), np.float32)
         for c in range(3):
             pts[:, c] = x * R[0, c] + y * R[1, c] + z * R[2, c]
     elif lidar.rolling and compensated:  # sub-rays: the beam centres, column by column
-        centre = _centre_directions(lidar, pattern)[k0:k1]
+        centre = ctx.spec.centre_directions[k0:k1]
         T_rel = (geometry.invert_transform(T_end) @ T_ws).astype(np.float32)  # column -> end frame
         r_grid = np.zeros(C * J, np.float32)
         r_grid[idx] = r
@@ -318,7 +323,7 @@ def _returns(ctx: _Context, caster: RayCaster, rays: SweepRays) -> dict[str, np.
         grid += T_rel[:, None, :3, 3]
         pts = np.take(grid.reshape(-1, 3), idx, axis=0)
     else:
-        centre = rays.dirs_sensor if n_sub == 1 else _centre_directions(lidar, pattern)[k0:k1]
+        centre = rays.dirs_sensor if n_sub == 1 else ctx.spec.centre_directions[k0:k1]
         pts = np.take(centre.reshape(-1, 3), idx, axis=0) * r[:, None]
     k_global = k + k0
     if lidar.rolling:
@@ -328,14 +333,14 @@ def _returns(ctx: _Context, caster: RayCaster, rays: SweepRays) -> dict[str, np.
     gi = g_hit[final]
     return {
         "points": np.ascontiguousarray(pts, dtype=np.float32),
-        "intensity": (inten[final] * np.float32(lidar.intensity.scale)).astype(np.float32),
+        "intensity": (inten[final] * np.float32(lidar.intensity.scale)).astype(np.float32, copy=False),
         "ring": j.astype(np.uint16),
         "column": k_global.astype(np.uint32),
-        "time": times.astype(np.float64),
-        "sim_class": compiled.geom_class[gi].astype(np.int16),
-        "instance": compiled.geom_instance[gi].astype(np.int32),
-        "geom": gi.astype(np.int32),
-        "range_m": r.astype(np.float32),
+        "time": times.astype(np.float64, copy=False),
+        "sim_class": compiled.geom_class[gi].astype(np.int16, copy=False),
+        "instance": compiled.geom_instance[gi].astype(np.int32, copy=False),
+        "geom": gi.astype(np.int32, copy=False),
+        "range_m": r.astype(np.float32, copy=False),
         "n_hits": int(hit_idx.shape[0]),
         "n_ego": int(np.count_nonzero(blocked)),
         "n_out_of_range": int(hit_idx.shape[0]) - valid_n,
@@ -343,28 +348,44 @@ def _returns(ctx: _Context, caster: RayCaster, rays: SweepRays) -> dict[str, np.
     }
 
 
-_DIR_CACHE: dict[tuple[str, bool], np.ndarray] = {}
+@dataclass(frozen=True)
+class _Spec:
+    """What a sweep needs of a LiDAR spec that depends on the spec only, computed once per spec."""
+
+    json: str
+    pattern: BeamPattern
+    T_ego_from_lidar: np.ndarray
+    directions: np.ndarray  # (C, M, 3) float32 cast directions, sensor frame
+    ray_angles: tuple[np.ndarray, np.ndarray]  # pattern.ray_angles()
+    _centre: list[np.ndarray] = dataclasses.field(default_factory=list)
+
+    @property
+    def centre_directions(self) -> np.ndarray:
+        """(C, J, 3) float32 nominal beam-centre directions in the sensor frame (made on first use)."""
+        if not self._centre:
+            out = self.pattern.directions(subrays=False).astype(np.float32)
+            out.setflags(write=False)
+            self._centre.append(out)
+        return self._centre[0]
 
 
-def _directions(lidar: LidarSpec, pattern: BeamPattern) -> np.ndarray:
-    """(C, M, 3) cast directions in the sensor frame (cached per spec)."""
-    key = (lidar.model_dump_json(), True)
-    out = _DIR_CACHE.get(key)
+_SPEC_CACHE: dict[str, _Spec] = {}
+
+
+def _spec_of(lidar: LidarSpec) -> _Spec:
+    """The cached :class:`_Spec` of ``lidar`` (keyed by its JSON, so equal specs share one)."""
+    key = lidar.model_dump_json()
+    out = _SPEC_CACHE.get(key)
     if out is None:
-        if len(_DIR_CACHE) > 16:
-            _DIR_CACHE.clear()
-        out = pattern.directions(subrays=True).astype(np.float32)
-        out.setflags(write=False)
-        _DIR_CACHE[key] = out
-    return out
-
-
-def _centre_directions(lidar: LidarSpec, pattern: BeamPattern) -> np.ndarray:
-    """(C, J, 3) nominal beam-centre directions in the sensor frame (cached per spec)."""
-    key = (lidar.model_dump_json(), False)
-    out = _DIR_CACHE.get(key)
-    if out is None:
-        out = pattern.directions(subrays=False).astype(np.float32)
-        out.setflags(write=False)
-        _DIR_CACHE[key] = out
+        if len(_SPEC_CACHE) > 16:
+            _SPEC_CACHE.clear()
+        pattern = pattern_of(lidar)
+        dirs = pattern.directions(subrays=True).astype(np.float32)
+        dirs.setflags(write=False)
+        T_el = np.asarray(lidar.T_ego_from_lidar(), dtype=float)
+        T_el.setflags(write=False)
+        az_off, el = pattern.ray_angles()
+        az_off.setflags(write=False)
+        el.setflags(write=False)
+        out = _SPEC_CACHE[key] = _Spec(key, pattern, T_el, dirs, (az_off, el))
     return out
