@@ -49,7 +49,7 @@ FAR_EMPTY_FRACTION = 0.999
 """Depth beyond this fraction of the far plane distance reads as "no surface"."""
 
 QUALITY = {  # quality -> (offscreen multisamples, shadow map size, slices around curved primitives)
-    "low": (0, 1024, 12),
+    "low": (0, 1024, 16),  # 12 slices put a 0.3 m sphere's depth 3 cm off (test_camera_intrinsics)
     "medium": (4, 2048, 16),
     "high": (8, 4096, 28),
 }
@@ -314,12 +314,22 @@ class _Offscreen:
         self.backend = backend
         self.gl: Any = None
         self.con: mujoco.MjrContext | None = None
+        self.con_flat: mujoco.MjrContext | None = None
         cls = _gl_context_class(backend)
         width, height = int(model.vis.global_.offwidth), int(model.vis.global_.offheight)
         try:
             self.gl = cls(width, height)
             self.gl.make_current()
             self.con = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_100)
+            if model.vis.quality.offsamples > 0:
+                # The unlit id-colour pass draws with GL_MULTISAMPLE off (one sample per pixel centre):
+                # a single-sampled framebuffer gives the same pixels without rasterising and resolving
+                # every sample (on llvmpipe that halves that pass). Same GL context, no shadow map.
+                flat = copy.copy(model)
+                flat.vis.quality.offsamples = 0
+                flat.vis.quality.shadowsize = 0
+                self.con_flat = mujoco.MjrContext(flat, mujoco.mjtFontScale.mjFONTSCALE_100)
+                self.con_flat.readDepthMap = mujoco.mjtDepthMap.mjDEPTH_ZEROFAR
         except Exception as err:
             self.close()
             raise RenderBackendError(_backend_message(backend, err)) from None
@@ -327,19 +337,28 @@ class _Offscreen:
         self.con.readDepthMap = mujoco.mjtDepthMap.mjDEPTH_ZEROFAR
         self.scene = mujoco.MjvScene(model, maxgeom=max_geom)
 
-    def render(self, rect: mujoco.MjrRect, rgb: np.ndarray | None, depth: np.ndarray | None) -> None:
-        """Render ``self.scene`` into ``rect`` and read its colour / raw depth buffers (bottom-up rows)."""
+    def render(
+        self, rect: mujoco.MjrRect, rgb: np.ndarray | None, depth: np.ndarray | None, flat: bool = False
+    ) -> None:
+        """Render ``self.scene`` into ``rect`` and read its colour / raw depth buffers (bottom-up rows).
+
+        ``flat``: through the single-sampled framebuffer (for passes drawn without multisampling).
+        """
         if self.con is None:
             raise RuntimeError("renderer used after close()")
+        con = self.con_flat if flat and self.con_flat is not None else self.con
         self.gl.make_current()
-        mujoco.mjr_render(rect, self.scene, self.con)
-        mujoco.mjr_readPixels(rgb, depth, rect, self.con)
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, con)
+        mujoco.mjr_render(rect, self.scene, con)
+        mujoco.mjr_readPixels(rgb, depth, rect, con)
 
     def close(self) -> None:
-        if self.con is not None and self.gl is not None:
+        if self.gl is not None and (self.con is not None or self.con_flat is not None):
             self.gl.make_current()
-            self.con.free()
-        self.con = None
+            for con in (self.con_flat, self.con):
+                if con is not None:
+                    con.free()
+        self.con = self.con_flat = None
         if self.gl is not None:
             self.gl.free()
         self.gl = None
@@ -350,7 +369,8 @@ class RigRenderer:
 
     One offscreen context is created on first use and reused for every camera and frame (creating one
     costs 0.1–0.3 s). RGB is one render pass (lit, with shadows when ``rig.render.shadows``); depth and
-    segmentation share a second, unlit pass that reads the id colours and the depth buffer together.
+    segmentation share a second, unlit pass that reads the id colours and the depth buffer together
+    (through a single-sampled framebuffer: that pass draws without multisampling anyway).
     The ego's own geoms (group :data:`tolid_sim.scene.core.EGO_GEOM_GROUP`) are never drawn.
 
     A GL context belongs to the process (and thread) that made it: create renderers inside worker
@@ -486,7 +506,7 @@ class RigRenderer:
                 need_z = depth or cam.far_m < self._far * FAR_EMPTY_FRACTION
                 ids = np.empty((H, W, 3), dtype=np.uint8) if segmentation else None
                 zbuf = np.empty((H, W), dtype=np.float32) if need_z else None
-                off.render(rect, ids, zbuf)
+                off.render(rect, ids, zbuf, flat=True)
                 self._fill_depth_segmentation(
                     frame,
                     cam,
