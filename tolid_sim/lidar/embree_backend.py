@@ -449,6 +449,11 @@ class EmbreeBackend:
             return
         g_idx, k_idx, Pk = g_idx[sel], k_idx[sel], Pk[sel]
         elev, alpha, beta, half_w, inside = elev[sel], alpha[sel], beta[sel], half_w[sel], inside[sel]
+        # A ray whose static hit is nearer than the sphere's nearest point cannot keep a body hit (its
+        # clipped length below would be <= 0): per (column, body), the static distance under which
+        # rays are dropped before any body-frame maths, with a wide margin over rounding errors.
+        near = _norm(np.take(p, sel, axis=0)) - r[sel]
+        near = near - (1e-3 + 1e-4 * np.abs(near))
         # (3) rays of those columns inside the elevation window (contiguous in sorted elevation).
         el = rays.ray_elevation
         order = np.argsort(el, kind="stable")
@@ -467,6 +472,11 @@ class EmbreeBackend:
             ok = inside[pair] | (np.abs(a) <= half_w[pair] + _TOL)
             pair, m, k = pair[ok], m[ok], k[ok]
         ray = k * M + m
+        ok = np.flatnonzero(np.take(dist, ray) >= np.take(near, pair))
+        if ok.size < ray.size:
+            if ok.size == 0:
+                return
+            pair, ray = np.take(pair, ok), np.take(ray, ok)
         # Into the body frame (x_local = R^T (x_world - t)), relative to the sphere centre.
         R_p, t_p = Pk[:, :, :3], Pk[:, :, 3]
         o_rel = np.matmul((o_s[k_idx] - t_p)[:, None, :], R_p)[:, 0, :] - self._group_centre[g_idx]
