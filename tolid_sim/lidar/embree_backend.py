@@ -125,14 +125,23 @@ def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2]
 
 
-def _rows_times(R: np.ndarray, v: np.ndarray, transpose: bool = False) -> np.ndarray:
-    """(n, 3) rows ``R[i][:, :3] @ v[i]`` (or ``R[i][:, :3].T @ v[i]``) for ``R (n, 3, >=3)``, ``v (n, 3)``.
+def _rows_times(
+    R: np.ndarray, v: np.ndarray, transpose: bool = False, rows: np.ndarray | None = None
+) -> np.ndarray:
+    """(n, 3) rows ``R[i][:, :3] @ v[i]`` (or ``R[i][:, :3].T @ v[i]``) for ``R (n, 3, >=3)``, ``v (n, 3)``;
+    with ``rows (n,)``, ``R[rows[i]]`` instead of ``R[i]`` (each matrix entry gathered as one contiguous
+    1-D array: cheaper than gathering whole matrices when ``R`` has few rows and ``rows`` many).
 
     Summed as (x·a + y·b) + z·c per output component, one contiguous-output 1-D pass per component:
     the same arithmetic as broadcasting over (n, 3) slices, several times faster for small inner sizes.
     """
     out = np.empty((v.shape[0], 3), np.result_type(R.dtype, v.dtype))
     x, y, z = v[:, 0], v[:, 1], v[:, 2]
+    if rows is not None:
+        for c in range(3):
+            a, b, d = ((R[:, r, c] if transpose else R[:, c, r]).take(rows) for r in range(3))
+            np.add(a * x + b * y, d * z, out=out[:, c])
+        return out
     for c in range(3):
         if transpose:
             np.add(R[:, 0, c] * x + R[:, 1, c] * y, R[:, 2, c] * z, out=out[:, c])
@@ -466,25 +475,25 @@ class EmbreeBackend:
         if pair.size == 0:
             return
         k = k_idx[pair]
-        off = rays.ray_azimuth_offset
-        if off.max() - off.min() > 0:  # rays of a column differ in azimuth: per-ray azimuth window
-            a = _wrap(rays.column_azimuth[k] + off[m] - alpha[pair])
-            ok = inside[pair] | (np.abs(a) <= half_w[pair] + _TOL)
-            pair, m, k = pair[ok], m[ok], k[ok]
         ray = k * M + m
         ok = np.flatnonzero(np.take(dist, ray) >= np.take(near, pair))
         if ok.size < ray.size:
             if ok.size == 0:
                 return
-            pair, ray = np.take(pair, ok), np.take(ray, ok)
+            pair, ray, m, k = np.take(pair, ok), np.take(ray, ok), np.take(m, ok), np.take(k, ok)
+        off = rays.ray_azimuth_offset
+        if off.max() - off.min() > 0:  # rays of a column differ in azimuth: per-ray azimuth window
+            a = _wrap(rays.column_azimuth[k] + off[m] - alpha[pair])
+            ok = inside[pair] | (np.abs(a) <= half_w[pair] + _TOL)
+            pair, ray = pair[ok], ray[ok]
         # Into the body frame (x_local = R^T (x_world - t)), relative to the sphere centre.
         R_p, t_p = Pk[:, :, :3], Pk[:, :, 3]
         o_rel = np.matmul((o_s[k_idx] - t_p)[:, None, :], R_p)[:, 0, :] - self._group_centre[g_idx]
-        Rr = np.take(R_p.astype(np.float32), pair, axis=0)
         dw = np.take(rays.dirs_world.reshape(-1, 3), ray, axis=0)
-        d_l = _rows_times(Rr, dw, transpose=True)
-        oc = np.take(o_rel, pair, axis=0)
-        b = _dot(oc, d_l)
+        R32 = R_p.astype(np.float32)
+        d_l = _rows_times(R32, dw, transpose=True, rows=pair)
+        oc = [o_rel[:, c].take(pair) for c in range(3)]  # contiguous components of each ray's origin
+        b = oc[0] * d_l[:, 0] + oc[1] * d_l[:, 1] + oc[2] * d_l[:, 2]  # _dot(oc, d_l)
         rad = self._group_radius[g_idx]
         c_sq = _dot(o_rel, o_rel) - rad * rad  # |oc|^2 - r^2: one per (column, body), gathered per ray
         disc = b * b - np.take(c_sq, pair)
@@ -497,7 +506,10 @@ class EmbreeBackend:
             return
         pair, ray, t0, limit = pair[ok], ray[ok], t0[ok], limit[ok]
         d_l = np.take(d_l, ok, axis=0)
-        org = np.take(oc, ok, axis=0) + t0[:, None] * d_l + np.take(self._cell, g_idx[pair], axis=0)
+        org = np.empty((ok.size, 3))
+        gp = g_idx[pair]
+        for c in range(3):
+            np.add(oc[c].take(ok) + t0 * d_l[:, c], self._cell[:, c].take(gp), out=org[:, c])
         d_h, g_h, n_h = self._mover_scene.trace(org, d_l, limit, pool)
         hit = np.flatnonzero(g_h >= 0)
         if hit.size == 0:
@@ -507,9 +519,7 @@ class EmbreeBackend:
         won = hit[dist[ray_h] == d_tot]  # a ray may meet several bodies: the nearest wins
         rw = ray[won]
         geom[rw] = g_h[won]
-        Rw = np.take(R_p, pair[won], axis=0).astype(np.float32)  # body rotation of each winning ray
-        nl = n_h[won]
-        ng[rw] = _rows_times(Rw, nl)
+        ng[rw] = _rows_times(R32, n_h[won], rows=pair[won])  # rotated by each winning ray's body
 
     def ego_distances(self, rays: SweepRays) -> np.ndarray:
         """(C, M) distance from the sensor to the ego body along each ray (inf if never), cached."""
