@@ -57,13 +57,4 @@ def run_adapt(
             out, cm, list(source.class_names), f"{source.label} -> {target.label} (source only)", info
         )
         torch.save({"head": head.state_dict()}, Path(out) / "head.pt")
-    return TaskResult(
-        "adapt",
-        cm.miou(),
-        cm.iou().tolist(),
-        list(source.class_names),
-        cm,
-        Path(out) if out else None,
-        records,
-        info,
-    )
+    return TaskResult.from_confusion("adapt", cm, list(source.class_names), out, records, info)

@@ -102,13 +102,4 @@ def run_finetune(
             {"model": deploy.tolid.state_dict(), "head": head.state_dict(), "config": backbone.config},
             Path(out) / "finetuned.pt",
         )
-    return TaskResult(
-        "finetune",
-        cm.miou(),
-        cm.iou().tolist(),
-        list(train.class_names),
-        cm,
-        Path(out) if out else None,
-        records,
-        info,
-    )
+    return TaskResult.from_confusion("finetune", cm, list(train.class_names), out, records, info)

@@ -106,13 +106,4 @@ def run_probe(
             {"head": head.state_dict(), **{k: v for k, v in info.items() if k != "config"}},
             Path(out) / "head.pt",
         )
-    return TaskResult(
-        "probe",
-        cm.miou(),
-        cm.iou().tolist(),
-        list(train.class_names),
-        cm,
-        Path(out) if out else None,
-        records,
-        info,
-    )
+    return TaskResult.from_confusion("probe", cm, list(train.class_names), out, records, info)

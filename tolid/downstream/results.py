@@ -29,6 +29,16 @@ class TaskResult:
     records: list[dict[str, Any]] = field(default_factory=list)
     info: dict[str, Any] = field(default_factory=dict)
 
+    @classmethod
+    def from_confusion(
+        cls, task: str, cm: ConfusionMatrix, class_names: list[str], out: str | Path | None,
+        records: list[dict[str, Any]], info: dict[str, Any],
+    ) -> TaskResult:  # fmt: skip
+        """The result of ``task`` whose scores are those of the whole-split confusion matrix ``cm``."""
+        return cls(
+            task, cm.miou(), cm.iou().tolist(), class_names, cm, Path(out) if out else None, records, info
+        )
+
     def summary(self) -> str:
         return f"{self.task}: mIoU {100 * self.miou:.1f}% over {len(self.class_names)} classes" + (
             f", results in {self.out}" if self.out else ""

@@ -14,8 +14,6 @@ threads trace chunks of rays in parallel.
 from __future__ import annotations
 
 import math
-from collections import OrderedDict
-from collections.abc import Hashable
 from concurrent.futures import ThreadPoolExecutor
 
 import mujoco
@@ -25,7 +23,7 @@ from ..scene.core import EGO_BODY, CompiledScene, StaticTrajectory
 from .errors import BackendUnavailable
 from .meshes import SceneMeshes, TriMesh, triangulate
 from .poses import poser_of
-from .rays import BLOCK, RayHits, SweepHits, SweepRays
+from .rays import BLOCK, EgoDistanceCache, RayHits, SweepHits, SweepRays
 
 try:
     from embreex import rtcore as _rtc
@@ -274,7 +272,7 @@ class EmbreeBackend:
             )
         self._pool: ThreadPoolExecutor | None = None
         self.set_threads(threads)
-        self._ego_cache: OrderedDict[Hashable, np.ndarray] = OrderedDict()
+        self._ego_cache = EgoDistanceCache(_EGO_CACHE)
 
     def set_threads(self, threads: int) -> None:
         """Trace with ``threads`` threads from now on (embreex releases the GIL while tracing)."""
@@ -523,21 +521,14 @@ class EmbreeBackend:
 
     def ego_distances(self, rays: SweepRays) -> np.ndarray:
         """(C, M) distance from the sensor to the ego body along each ray (inf if never), cached."""
-        cached = self._ego_cache.get(rays.key)
-        if cached is not None and cached.shape == rays.dirs_sensor.shape[:2]:
-            self._ego_cache.move_to_end(rays.key)
+        cached = self._ego_cache.get(rays)
+        if cached is not None:
             return cached
-        C, M = rays.dirs_sensor.shape[:2]
         T = rays.T_ego_from_sensor
         d_e = rays.dirs_sensor.reshape(-1, 3) @ T[:3, :3].T
         o_e = np.broadcast_to(T[:3, 3], d_e.shape)
         dist, _, _ = self._ego.trace(o_e, d_e, np.inf, self._pool)
-        out = dist.reshape(C, M)
-        out.setflags(write=False)
-        self._ego_cache[rays.key] = out
-        while len(self._ego_cache) > _EGO_CACHE:
-            self._ego_cache.popitem(last=False)
-        return out
+        return self._ego_cache.put(rays, dist)
 
     def close(self) -> None:
         if self._pool is not None:

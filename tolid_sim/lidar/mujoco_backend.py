@@ -8,8 +8,6 @@ sensor) in an ``MjData`` whose ego sits at the origin; results are cached per pa
 
 from __future__ import annotations
 
-from collections import OrderedDict
-from collections.abc import Hashable
 from concurrent.futures import ThreadPoolExecutor
 
 import mujoco
@@ -18,7 +16,7 @@ import numpy as np
 from ..scene.core import EGO_BODY, EGO_GEOM_GROUP, CompiledScene
 from . import meshes
 from .poses import mocap_pos_quat
-from .rays import RayHits, SweepHits, SweepRays
+from .rays import EgoDistanceCache, RayHits, SweepHits, SweepRays
 
 _EGO_CACHE = 8
 
@@ -31,7 +29,7 @@ class MujocoBackend:
     def __init__(self, threads: int = 1) -> None:
         self.threads = max(1, int(threads))
         self._pool: ThreadPoolExecutor | None = None
-        self._ego_cache: OrderedDict[Hashable, np.ndarray] = OrderedDict()
+        self._ego_cache = EgoDistanceCache(_EGO_CACHE)
 
     def set_threads(self, threads: int) -> None:
         """Cast with ``threads`` threads (one MjData each) from now on."""
@@ -147,9 +145,8 @@ class MujocoBackend:
 
     def ego_distances(self, rays: SweepRays) -> np.ndarray:
         """(C, M) distance from the sensor to the ego body along each ray (inf if never), cached."""
-        cached = self._ego_cache.get(rays.key)
-        if cached is not None and cached.shape == rays.dirs_sensor.shape[:2]:
-            self._ego_cache.move_to_end(rays.key)
+        cached = self._ego_cache.get(rays)
+        if cached is not None:
             return cached
         C, M = rays.dirs_sensor.shape[:2]
         out = np.full(C * M, np.inf)
@@ -169,12 +166,7 @@ class MujocoBackend:
             )  # fmt: skip
             hit = g >= 0
             out[hit] = r[hit]
-        out = out.reshape(C, M)
-        out.setflags(write=False)
-        self._ego_cache[rays.key] = out
-        while len(self._ego_cache) > _EGO_CACHE:
-            self._ego_cache.popitem(last=False)
-        return out
+        return self._ego_cache.put(rays, out)
 
     def close(self) -> None:
         if self._pool is not None:

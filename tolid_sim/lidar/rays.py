@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from collections.abc import Hashable
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
@@ -91,6 +92,36 @@ class SweepHits:
     geom: np.ndarray
     normal: np.ndarray
     ego_dist: np.ndarray
+
+
+class EgoDistanceCache:
+    """Small LRU of (C, M) read-only ego distances per ray pattern and mount (``SweepRays.key``).
+
+    The ego body is rigid to the sensor, so its distances along a pattern's rays never change.
+    """
+
+    def __init__(self, size: int = 8) -> None:
+        self.size = size
+        self._items: OrderedDict[Hashable, np.ndarray] = OrderedDict()
+
+    def get(self, rays: SweepRays) -> np.ndarray | None:
+        cached = self._items.get(rays.key)
+        if cached is None or cached.shape != rays.dirs_sensor.shape[:2]:
+            return None
+        self._items.move_to_end(rays.key)
+        return cached
+
+    def put(self, rays: SweepRays, dist: np.ndarray) -> np.ndarray:
+        """Store ``dist`` (C·M,) or (C, M) for ``rays``; returns it as a read-only (C, M) array."""
+        out = dist.reshape(rays.dirs_sensor.shape[:2])
+        out.setflags(write=False)
+        self._items[rays.key] = out
+        while len(self._items) > self.size:
+            self._items.popitem(last=False)
+        return out
+
+    def clear(self) -> None:
+        self._items.clear()
 
 
 @runtime_checkable
