@@ -99,6 +99,9 @@ class Strip:
         return self.a + u * d + lateral * n
 
 
+PARKING_LOOK = {"material": "asphalt_light", "reflectivity": 0.14}
+
+
 @dataclass
 class Network(ABC):
     """What a layout gives the builder: static parts and the places where things go.
@@ -200,32 +203,8 @@ class GridNetwork(Network):
             for xa, xb in self._pieces(self.xs, self.ax):
                 add(aabb_box("road", xa, xb, y - dhw, y + dhw, z0, z1, material="asphalt", reflectivity=0.12))
                 if pw > 0:
-                    add(
-                        aabb_box(
-                            "parking",
-                            xa,
-                            xb,
-                            y + dhw,
-                            y + hw,
-                            z0,
-                            z1,
-                            material="asphalt_light",
-                            reflectivity=0.14,
-                        )
-                    )
-                    add(
-                        aabb_box(
-                            "parking",
-                            xa,
-                            xb,
-                            y - hw,
-                            y - dhw,
-                            z0,
-                            z1,
-                            material="asphalt_light",
-                            reflectivity=0.14,
-                        )
-                    )
+                    for lo, hi in ((dhw, hw), (-hw, -dhw)):  # parking strips at both curbs
+                        add(aabb_box("parking", xa, xb, y + lo, y + hi, z0, z1, **PARKING_LOOK))
                 self.drivable.append(((xa + xb) / 2, y, (xb - xa) / 2, hw, 0.0))
                 self._markings_x(xa, xb, y)
                 self._parking_x(xa, xb, y)
@@ -233,32 +212,8 @@ class GridNetwork(Network):
             for ya, yb in self._pieces(self.ys, self.ay):
                 add(aabb_box("road", x - dhw, x + dhw, ya, yb, z0, z1, material="asphalt", reflectivity=0.12))
                 if pw > 0:
-                    add(
-                        aabb_box(
-                            "parking",
-                            x + dhw,
-                            x + hw,
-                            ya,
-                            yb,
-                            z0,
-                            z1,
-                            material="asphalt_light",
-                            reflectivity=0.14,
-                        )
-                    )
-                    add(
-                        aabb_box(
-                            "parking",
-                            x - hw,
-                            x - dhw,
-                            ya,
-                            yb,
-                            z0,
-                            z1,
-                            material="asphalt_light",
-                            reflectivity=0.14,
-                        )
-                    )
+                    for lo, hi in ((dhw, hw), (-hw, -dhw)):
+                        add(aabb_box("parking", x + lo, x + hi, ya, yb, z0, z1, **PARKING_LOOK))
                 self.drivable.append((x, (ya + yb) / 2, hw, (yb - ya) / 2, 0.0))
                 self._markings_y(ya, yb, x)
                 self._parking_y(ya, yb, x)
