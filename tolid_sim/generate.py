@@ -31,7 +31,7 @@ from . import __version__
 from .errors import UserError
 from .formats import FORMATS
 from .formats import io as fio
-from .formats.io import atomic_write_json, canonical_json
+from .formats.io import atomic_write_json
 from .geometry import invert_transform, make_transform
 from .spec import LidarSpec, RigSpec, load_rig, load_rig_dict
 
@@ -52,6 +52,7 @@ class Job:
     recipe: dict  # Recipe dict (its digest names the corpus)
     recipe_name: str
     recipe_base_dir: str  # folder the recipe's asset paths are relative to
+    recipe_digest: str  # Recipe.digest(): names the corpus
     n_scenes: int
     n_frames: int
     seed: int
@@ -66,10 +67,13 @@ class Job:
 
     def corpus_key(self) -> str:
         """Names scenes, samples and instances: shared by every rig, independent of the shard."""
-        return fio.token("corpus", __version__, self.recipe_digest(), self.seed, self.frame_rate)
+        return fio.token("corpus", __version__, self.recipe_digest, self.seed, self.frame_rate)
 
-    def recipe_digest(self) -> str:
-        return fio.token("recipe", canonical_json(self.recipe).decode())
+    def load_recipe(self):
+        """The job's :class:`~tolid_sim.scene.recipe.Recipe`, asset paths resolved as given."""
+        from .scene.recipe import Recipe
+
+        return Recipe.model_validate({**self.recipe, "base_dir": self.recipe_base_dir})
 
     def header(self, rig: RigSpec) -> dict[str, Any]:
         """The manifest fields that must match for a folder to be resumed into."""
@@ -81,7 +85,7 @@ class Job:
             "rig": rig.name,
             "rig_digest": rig.digest(),
             "recipe": self.recipe_name,
-            "recipe_digest": self.recipe_digest(),
+            "recipe_digest": self.recipe_digest,
             "seed": self.seed,
             "scenes": self.n_scenes,
             "frames_per_scene": self.n_frames,
@@ -180,7 +184,6 @@ def run_unit(
     from .lidar import make_backend, simulate_sweep
     from .scene.builder import build_scene
     from .scene.drivable import drivable_mask
-    from .scene.recipe import Recipe
 
     rigs = job.rig_specs()
     writers = [_writer(job, rig, Path(out) / rig.name) for rig in rigs]
@@ -192,7 +195,7 @@ def run_unit(
     timings: dict[str, float] = {"scene": 0.0, "raycast": 0.0, "render": 0.0}
     tic = time.perf_counter()
     duration = job.frame_time(max(frames)) + 1.0
-    recipe = Recipe.model_validate({**job.recipe, "base_dir": job.recipe_base_dir})
+    recipe = job.load_recipe()
     scene = build_scene(recipe, seed=job.scene_seed(scene_index), duration=duration)
     scene.name = job.scene_name(scene_index)
     select_gl_backend()
@@ -481,6 +484,7 @@ def make_job(
         rigs=tuple(s.to_dict() for s in specs),
         recipe=rec.model_dump(mode="json"),
         recipe_base_dir=rec.base_dir,
+        recipe_digest=rec.digest(),
         recipe_name=Path(recipe).stem if recipe.endswith((".yaml", ".yml")) else recipe,
         n_scenes=n_scenes,
         n_frames=n_frames,
