@@ -17,7 +17,6 @@ import math
 import multiprocessing as mp
 import os
 import queue
-import shutil
 import sys
 import time
 from concurrent.futures.process import BrokenProcessPool
@@ -556,17 +555,3 @@ def run_demo(out: Path) -> int:
         print(report.text())
         status |= 0 if report.ok else 1
     return status
-
-
-def copy_corpus(src: Path, dst: Path) -> None:
-    """Hard-link (or copy) every file of ``src`` into ``dst`` (used by merge)."""
-    for p in src.rglob("*"):
-        if p.is_file() and p.name != MANIFEST:
-            target = dst / p.relative_to(src)
-            target.parent.mkdir(parents=True, exist_ok=True)
-            if target.exists():
-                continue
-            try:
-                os.link(p, target)
-            except OSError:
-                shutil.copy2(p, target)

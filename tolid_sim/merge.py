@@ -9,10 +9,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import shutil
 from pathlib import Path
 
 from .errors import UserError
-from .generate import MANIFEST, copy_corpus, corpus_writer, finalize_corpus
+from .generate import MANIFEST, corpus_writer, finalize_corpus
 
 _VARIABLE = ("shard", "complete", "frames")
 
@@ -24,6 +26,20 @@ def _rig_corpora(folder: Path) -> list[Path]:
     if not found:
         raise UserError(f"{folder}: no tolid-sim corpus here (no {MANIFEST} in it or its subfolders)")
     return found
+
+
+def copy_corpus(src: Path, dst: Path) -> None:
+    """Hard-link (or copy) every file of ``src`` into ``dst`` (used by merge)."""
+    for p in src.rglob("*"):
+        if p.is_file() and p.name != MANIFEST:
+            target = dst / p.relative_to(src)
+            target.parent.mkdir(parents=True, exist_ok=True)
+            if target.exists():
+                continue
+            try:
+                os.link(p, target)
+            except OSError:
+                shutil.copy2(p, target)
 
 
 def merge(sources: list[Path], out: Path) -> dict[str, dict]:
