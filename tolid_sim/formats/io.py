@@ -6,7 +6,9 @@ import hashlib
 import io
 import json
 import os
+import struct
 import time
+import zlib
 from collections import defaultdict
 from contextlib import contextmanager
 from pathlib import Path
@@ -14,6 +16,11 @@ from typing import Any
 
 import numpy as np
 from PIL import Image
+
+try:  # ISA-L's deflate: a standard zlib stream at ~8x zlib's speed (level 1) and no larger
+    from isal.isal_zlib import compress as _deflate
+except ImportError:  # pragma: no cover - platforms without an isal wheel
+    from zlib import compress as _deflate
 
 TIMINGS: defaultdict[str, float] = defaultdict(float)
 """Seconds spent per stage in this process ('encode', 'write'); read by the generator's summary."""
@@ -57,12 +64,43 @@ def atomic_write_json(path: Path, obj: Any) -> None:
     atomic_write_bytes(path, canonical_json(obj))
 
 
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+_PNG_COLOR_TYPE = {1: 0, 3: 2}  # channels -> PNG colour type (greyscale, truecolour)
+
+
+def _png_chunk(tag: bytes, payload: bytes) -> bytes:
+    return struct.pack(">I", len(payload)) + tag + payload + struct.pack(">I", zlib.crc32(tag + payload))
+
+
 def png_bytes(image: np.ndarray) -> bytes:
-    """Lossless PNG of a (H, W) uint8/uint16 or (H, W, 3) uint8 array (no timestamps: deterministic)."""
-    buf = io.BytesIO()
+    """Lossless PNG of a (H, W) uint8/uint16 or (H, W, 3) uint8 array (no timestamps: deterministic).
+
+    Every row uses the PNG "Up" filter, deflated at level 1 (ISA-L where installed): rendered depth and
+    label images come within ~20 % of PIL's adaptive filtering (which tries every filter on every row)
+    at a tenth of its time.
+    """
+    if image.dtype not in (np.uint8, np.uint16) or image.ndim not in (2, 3):
+        raise ValueError(f"png_bytes: expected (H, W[, 3]) uint8 or uint16, got {image.shape} {image.dtype}")
+    channels = 1 if image.ndim == 2 else image.shape[2]
+    if channels not in _PNG_COLOR_TYPE or (channels == 3 and image.dtype != np.uint8):
+        raise ValueError(f"png_bytes: expected (H, W[, 3]) uint8 or uint16, got {image.shape} {image.dtype}")
+    H, W = image.shape[:2]
     with timed("encode"):
-        Image.fromarray(image).save(buf, format="PNG", compress_level=3)
-    return buf.getvalue()
+        raw = image.astype(">u2" if image.dtype == np.uint16 else np.uint8, copy=False)
+        raw = np.ascontiguousarray(raw).view(np.uint8).reshape(H, -1)
+        rows = np.empty((H, raw.shape[1] + 1), dtype=np.uint8)
+        rows[:, 0] = 2  # filter type Up: each byte minus the byte above it (mod 256)
+        rows[:1, 1:] = raw[:1]
+        np.subtract(raw[1:], raw[:-1], out=rows[1:, 1:])
+        header = struct.pack(">IIBBBBB", W, H, 8 * image.itemsize, _PNG_COLOR_TYPE[channels], 0, 0, 0)
+        return b"".join(
+            (
+                _PNG_SIGNATURE,
+                _png_chunk(b"IHDR", header),
+                _png_chunk(b"IDAT", _deflate(rows.data, 1)),
+                _png_chunk(b"IEND", b""),
+            )
+        )
 
 
 def jpeg_bytes(rgb: np.ndarray, quality: int) -> bytes:
