@@ -19,7 +19,7 @@ from __future__ import annotations
 import json
 from collections import defaultdict
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -194,6 +194,7 @@ class NuScenesWriter:
             main = frame.lidars[0]
             ts = timestamp_us(frame.scene_index, main.timestamp)
             counts = np.bincount(main.instance[main.instance > 0], minlength=1)
+            views = _visibility_views(frame) if frame.boxes else []
             for box in frame.boxes:
                 n_pts = int(counts[box.instance]) if box.instance < len(counts) else 0
                 annotations.append(
@@ -206,7 +207,7 @@ class NuScenesWriter:
                         "velocity": io.round_floats(box.velocity),
                         "attribute": _attribute(box),
                         "num_lidar_pts": n_pts,
-                        "visibility": _visibility(box, frame),
+                        "visibility": _visibility(box, views),
                     }
                 )
         fragment = {
@@ -251,7 +252,26 @@ def _npz_bytes(**arrays: np.ndarray) -> bytes:
     return buf.getvalue()
 
 
-def _visibility(box: Box, frame: FrameCapture) -> str:
+class _VisibilityView(NamedTuple):
+    """One keyframe image as the visibility estimate needs it: pinhole, pose and instance pixel counts."""
+
+    K: np.ndarray
+    size: tuple[int, int]
+    T_cam_from_world: np.ndarray
+    instance_pixels: np.ndarray  # (max instance + 1,) pixel count of each instance id in the image
+
+
+def _visibility_views(frame: FrameCapture) -> list[_VisibilityView]:
+    views = []
+    for cam in frame.cameras:
+        H, W = cam.depth.shape
+        T_cam_from_world = invert_transform(cam.T_world_from_ego @ cam.T_ego_from_sensor)
+        pixels = np.bincount(np.maximum(cam.instance, 0).ravel())
+        views.append(_VisibilityView(cam.K, (W, H), T_cam_from_world, pixels))
+    return views
+
+
+def _visibility(box: Box, views: list[_VisibilityView]) -> str:
     """nuScenes visibility level from the box's visible share over all cameras (approx.).
 
     The share is the instance's pixel count over the area of the projected box corners' bounding
@@ -261,10 +281,9 @@ def _visibility(box: Box, frame: FrameCapture) -> str:
     corners = np.array([[x, y, z] for x in (-l / 2, l / 2) for y in (-w / 2, w / 2) for z in (-h / 2, h / 2)])
     corners = corners @ quat_to_matrix(box.rotation).T + box.center
     seen = area = 0.0
-    for cam in frame.cameras:
-        H, W = cam.depth.shape
-        T_cam_from_world = invert_transform(cam.T_world_from_ego @ cam.T_ego_from_sensor)
-        p = project_points(corners, cam.K, (W, H), T_cam_from_world)
+    for view in views:
+        W, H = view.size
+        p = project_points(corners, view.K, (W, H), view.T_cam_from_world)
         if not (p.depth > 0.1).all():
             continue
         u0, v0 = np.clip(p.uv.min(axis=0), 0, [W, H])
@@ -273,7 +292,8 @@ def _visibility(box: Box, frame: FrameCapture) -> str:
         if rect <= 0:
             continue
         area += rect * 0.75  # a box's silhouette fills about 3/4 of its bounding rectangle
-        seen += float((cam.instance == box.instance).sum())
+        if 0 <= box.instance < len(view.instance_pixels):
+            seen += float(view.instance_pixels[box.instance])
     share = seen / area if area > 0 else 0.0
     return "4" if share >= 0.8 else "3" if share >= 0.6 else "2" if share >= 0.4 else "1"
 
