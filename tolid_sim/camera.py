@@ -605,7 +605,10 @@ class RigRenderer:
         far = np.float32(self._far)
         c = np.float32(-0.5) * (-(far + near) / (far - near)) - np.float32(0.5)
         d = np.float32(-0.5) * (-(np.float32(2) * far * near) / (far - near))
-        return (np.float64(d) / (zbuf.astype(np.float64) + np.float64(c))).astype(np.float32)
+        z = zbuf.astype(np.float64)
+        z += np.float64(c)
+        np.divide(np.float64(d), z, out=z)
+        return z.astype(np.float32)
 
     def _fill_depth_segmentation(
         self,
@@ -626,23 +629,28 @@ class RigRenderer:
         if ids is not None:
             # Segment ids: colour = segid + 1 (0 = background); each maps to a geom id (−1: not a geom).
             n = scn.ngeom
-            seg = ids[..., 0].astype(np.int32)
-            seg |= ids[..., 1].astype(np.int32) << 8
-            if n + 1 >= 1 << 16:
+            if n + 1 < 1 << 16:
+                seg = ids[..., 1].astype(np.uint16)
+                seg <<= 8
+                seg |= ids[..., 0]
+            else:
+                seg = ids[..., 0].astype(np.int32)
+                seg |= ids[..., 1].astype(np.int32) << 8
                 seg |= ids[..., 2].astype(np.int32) << 16
             lut = np.full(n + 2, -1, dtype=np.int32)
             for i in range(n):
                 g = scn.geoms[i]
                 if g.segid >= 0 and g.objtype == mujoco.mjtObj.mjOBJ_GEOM:
                     lut[g.segid + 1] = g.objid
-            np.clip(seg, 0, n + 1, out=seg)
+            np.minimum(seg, n + 1, out=seg)
             if far_empty is not None:
                 seg[far_empty] = 0
             valid = lut >= 0
             gi = np.where(valid, lut, 0)
-            frame.geom = lut[seg]
-            frame.sim_class = np.where(valid, self.compiled.geom_class[gi], 0).astype(np.int16)[seg]
-            frame.instance = np.where(valid, self.compiled.geom_instance[gi], 0).astype(np.int32)[seg]
+            seg = seg.astype(np.intp)  # one conversion for the three lookups (take casts otherwise)
+            frame.geom = lut.take(seg)
+            frame.sim_class = np.where(valid, self.compiled.geom_class[gi], 0).astype(np.int16).take(seg)
+            frame.instance = np.where(valid, self.compiled.geom_instance[gi], 0).astype(np.int32).take(seg)
             no_surface = frame.geom < 0
             far_empty = no_surface if far_empty is None else (far_empty | no_surface)
         if want_depth and z is not None:
