@@ -4,6 +4,11 @@ Static stuff goes to the world body in geom group :data:`STATIC_GROUP`; agents a
 geoms are in :data:`AGENT_GROUP`. Every geom gets ``user = [class id, instance id, reflectivity]``
 through :func:`tolid_sim.scene.core.label_geom` and no collisions (``contype = conaffinity = 0``): the
 scene is posed kinematically, never simulated.
+
+Boxes of one look and one label (same class, instance, reflectivity, untextured material and colour)
+are emitted as one mesh geom of their faces per :data:`BATCH_TILE_M` tile (static) or per body
+(agents): a rasteriser pays per draw (on llvmpipe a separate box costs ~4x its pixels), lane markings
+alone are ~700 boxes in a city, and a label is all a sensor reports of a geom.
 """
 
 from __future__ import annotations
@@ -62,9 +67,80 @@ def add_part(body: mujoco.MjsBody, part: Part, group: int) -> mujoco.MjsGeom:
     return g
 
 
-def add_static(spec: mujoco.MjSpec, parts: list[Part]) -> None:
+BATCH_TILE_M = 40.0
+"""Static boxes are batched per square tile of this side (m): small enough for frustum culling."""
+
+
+def _unit_box_faces() -> tuple[np.ndarray, np.ndarray]:
+    """(24, 3) corners (±1) of a box, 4 per face so every face keeps its own normal, and (12, 3)
+    triangles wound counter-clockwise seen from outside."""
+    verts, faces = [], []
+    for axis in range(3):
+        u, v = (axis + 1) % 3, (axis + 2) % 3  # (u, v, axis) is right-handed
+        for sign in (-1.0, 1.0):
+            quad = np.zeros((4, 3))
+            quad[:, axis] = sign
+            quad[:, u] = [-1.0, 1.0, 1.0, -1.0]
+            quad[:, v] = [-1.0, -1.0, 1.0, 1.0]
+            base = 4 * len(verts)
+            tris = [[0, 1, 2], [0, 2, 3]] if sign > 0 else [[0, 2, 1], [0, 3, 2]]
+            faces += [[base + a, base + b, base + c] for a, b, c in tris]
+            verts.append(quad)
+    return np.concatenate(verts), np.asarray(faces, dtype=np.int64)
+
+
+_BOX_VERTS, _BOX_FACES = _unit_box_faces()
+
+
+def boxes_mesh(boxes: list[Part]) -> tuple[np.ndarray, np.ndarray]:
+    """(24 n, 3) vertices and (12 n, 3) triangles of n box parts, in the frame of their ``pos``."""
+    from .. import geometry
+
+    half = np.array([b.size for b in boxes], dtype=np.float64)  # (n, 3)
+    pos = np.array([b.pos for b in boxes], dtype=np.float64)
+    R = np.empty((len(boxes), 3, 3))
+    for i, b in enumerate(boxes):
+        R[i] = geometry.quat_to_matrix(np.asarray(b.quat) / np.linalg.norm(b.quat)) if b.quat is not None \
+            else geometry.yaw_matrix(b.yaw)  # fmt: skip
+    verts = np.einsum("nij,nvj->nvi", R, _BOX_VERTS[None] * half[:, None, :]) + pos[:, None, :]
+    faces = _BOX_FACES[None] + 24 * np.arange(len(boxes))[:, None, None]
+    return verts.reshape(-1, 3), faces.reshape(-1, 3)
+
+
+def _untextured(spec: mujoco.MjSpec, material: str | None) -> bool:
+    if material is None:
+        return True
+    mat = spec.material(material)
+    return mat is not None and not any(mat.textures)
+
+
+def _add_parts(
+    spec: mujoco.MjSpec, body: mujoco.MjsBody, parts: list[Part], group: int, tile: float | None
+) -> None:
+    """Add ``parts`` to ``body``; batchable boxes become one mesh geom per look, label and tile."""
+    batches: dict[tuple, list[Part]] = {}
+    untextured: dict[str | None, bool] = {}
     for p in parts:
-        add_part(spec.worldbody, p, STATIC_GROUP)
+        if p.kind == "box" and untextured.setdefault(p.material, _untextured(spec, p.material)):
+            cell = (math.floor(p.pos[0] / tile), math.floor(p.pos[1] / tile)) if tile else ()
+            key = (p.cls, p.instance, p.reflectivity, p.material, p.rgba, cell)
+            batches.setdefault(key, []).append(p)
+        else:
+            add_part(body, p, group)
+    for boxes in batches.values():
+        if len(boxes) == 1:
+            add_part(body, boxes[0], group)
+            continue
+        name = f"{body.name or 'world'}_boxes_{len(spec.meshes)}"
+        add_mesh(spec, name, *boxes_mesh(boxes))
+        first = boxes[0]
+        add_part(body, Part("mesh", first.cls, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), material=first.material,
+                            rgba=first.rgba, reflectivity=first.reflectivity, mesh=name,
+                            instance=first.instance), group)  # fmt: skip
+
+
+def add_static(spec: mujoco.MjSpec, parts: list[Part]) -> None:
+    _add_parts(spec, spec.worldbody, parts, STATIC_GROUP, BATCH_TILE_M)
 
 
 def add_mocap(
@@ -76,8 +152,7 @@ def add_mocap(
     body = spec.worldbody.add_body(name=name, mocap=True)
     body.pos = [_r(v) for v in T_world_from_body[:3, 3]]
     body.quat = [_r(v) for v in geometry.matrix_to_quat(T_world_from_body[:3, :3])]
-    for p in parts:
-        add_part(body, p, AGENT_GROUP)
+    _add_parts(spec, body, parts, AGENT_GROUP, None)
     return body
 
 
