@@ -339,8 +339,15 @@ class CameraSpec(_Strict):
 
 
 class RenderSettings(_Strict):
-    shadows: bool = True
-    quality: Literal["low", "medium", "high"] = "medium"
+    """Camera image settings, the same for every camera of the rig (see ``tolid_sim.camera.QUALITY``).
+
+    The defaults (``low``: no multisampling; no shadows) keep a nuScenes rig at about 1 keyframe/s
+    on two CPU cores with Mesa's llvmpipe; 4x multisampling (``medium``) or sun shadows each add about
+    0.15 s per 1600x900 image there (``bench/generate.py``). Depth and labels never depend on them.
+    """
+
+    shadows: bool = False
+    quality: Literal["low", "medium", "high"] = "low"
     jpeg_quality: int = Field(default=90, ge=1, le=100)
 
 
