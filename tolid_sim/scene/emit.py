@@ -121,7 +121,9 @@ def _add_parts(
     batches: dict[tuple, list[Part]] = {}
     untextured: dict[str | None, bool] = {}
     for p in parts:
-        if p.kind == "box" and untextured.setdefault(p.material, _untextured(spec, p.material)):
+        if p.kind == "box" and p.material not in untextured:
+            untextured[p.material] = _untextured(spec, p.material)
+        if p.kind == "box" and untextured[p.material]:
             cell = (math.floor(p.pos[0] / tile), math.floor(p.pos[1] / tile)) if tile else ()
             key = (p.cls, p.instance, p.reflectivity, p.material, p.rgba, cell)
             batches.setdefault(key, []).append(p)
