@@ -3,7 +3,10 @@
 Runs the same job with 1 and with 2 workers side by side and prints frames/s, their ratio and the
 share of worker time in scene building, ray casting, rendering, encoding and writing.
 
-    .venv/bin/python bench/generate.py [--scenes 2] [--frames 4] [--rig nuscenes]
+    .venv/bin/python bench/generate.py [--scenes 2] [--frames 10] [--rig nuscenes]
+
+Each worker builds its scene once (about 2.5 s: recipe, MuJoCo compile, BVH, GL context), so short
+scenes pay more per keyframe; a nuScenes scene has 40 keyframes.
 """
 
 from __future__ import annotations
@@ -21,7 +24,7 @@ def main() -> None:
     parser.add_argument("--rig", default="nuscenes")
     parser.add_argument("--scene", default="urban")
     parser.add_argument("--scenes", type=int, default=2)
-    parser.add_argument("--frames", type=int, default=4)
+    parser.add_argument("--frames", type=int, default=10)
     parser.add_argument("--workers", type=int, nargs="+", default=[1, 2])
     args = parser.parse_args()
     job = make_job([args.rig], args.scene, args.scenes, args.frames, seed=0, keyframe_every=1)
@@ -34,7 +37,11 @@ def main() -> None:
             shutil.rmtree(out, ignore_errors=True)
         rows.append((workers, s))
     base = rows[0][1]["frames"] / rows[0][1]["seconds"]
-    print(f"{args.rig} rig on {args.scene}: {args.scenes} scenes x {args.frames} keyframes")
+    render = job.rig_specs()[0].render
+    print(
+        f"{args.rig} rig on {args.scene}: {args.scenes} scenes x {args.frames} keyframes; "
+        f"render quality {render.quality}, shadows {'on' if render.shadows else 'off'}"
+    )
     print("| workers | keyframes/s | vs 1st | scene | raycast | render | encode | write |")
     print("|---:|---:|---:|---:|---:|---:|---:|---:|")
     for workers, s in rows:
