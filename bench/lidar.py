@@ -15,7 +15,9 @@ builder is not available), one run measures, single-threaded and with every core
 The ego body is resized to each rig's vehicle (``rig.ego``) before compiling. It prints points per
 sweep, milliseconds per sweep (median of ``--repeat``; wall clock and process CPU time), rays per second
 and the ratio of the embree backend's rays/s to raw Embree's with the same thread count; the targets
-are embree ≥ 0.7× raw and the 64 × 2048 (semantickitti) sweep under 50 ms on one core. On a shared
+are embree ≥ 0.7× raw and the 64 × 2048 (semantickitti) sweep under 50 ms on one core. Raw, raw-nr
+and the embree backend run interleaved (one of each per round), and each ratio is the median over
+rounds of the ratio within a round, so load that drifts during the run cancels out. On a shared
 machine the CPU-time figures (in brackets) are the ones to read for one core.
 """
 
@@ -89,18 +91,31 @@ def _scene(name: str, seed: int):  # type: ignore[no-untyped-def]
 
 
 def _timed(fn, repeat: int) -> tuple[float, float]:  # type: ignore[no-untyped-def]
-    """(median wall ms, median CPU ms of the whole process) over ``repeat`` calls after a warm-up.
+    """(median wall ms, median CPU ms of the whole process) over ``repeat`` calls after a warm-up."""
+    wall, cpu = _rounds({"fn": fn}, repeat)["fn"]
+    return 1e3 * statistics.median(wall), 1e3 * statistics.median(cpu)
+
+
+def _rounds(fns: dict, repeat: int) -> dict[str, tuple[list[float], list[float]]]:  # type: ignore[type-arg]
+    """Per name, (wall s, CPU s) of each of ``repeat`` rounds; every round calls every fn once, in order.
 
     The CPU figure is what the call costs on the cores it uses, whatever else runs on the machine;
-    single-threaded it is the time on one core."""
-    fn()  # warm-up (caches, BVH commit, thread start)
-    wall, cpu = [], []
-    for _ in range(repeat):
-        t, c = time.perf_counter(), time.process_time()
+    single-threaded it is the time on one core. One warm-up call each (caches, BVH commit, threads)."""
+    for fn in fns.values():
         fn()
-        wall.append(time.perf_counter() - t)
-        cpu.append(time.process_time() - c)
-    return 1e3 * statistics.median(wall), 1e3 * statistics.median(cpu)
+    out: dict[str, tuple[list[float], list[float]]] = {k: ([], []) for k in fns}
+    for _ in range(repeat):
+        for name, fn in fns.items():
+            t, c = time.perf_counter(), time.process_time()
+            fn()
+            out[name][0].append(time.perf_counter() - t)
+            out[name][1].append(time.process_time() - c)
+    return out
+
+
+def _paired_ratio(a: list[float], b: list[float]) -> float:
+    """Median over rounds of a[i] / b[i] (times of two calls measured side by side)."""
+    return statistics.median(x / y for x, y in zip(a, b, strict=True))
 
 
 def _raw_rays(compiled, lidar: LidarSpec, t_end: float) -> tuple[np.ndarray, np.ndarray]:  # type: ignore[no-untyped-def]
@@ -171,23 +186,40 @@ def main(argv: list[str] | None = None) -> int:
                     for f in fs:
                         f.result()
 
-                raw_ms, raw_cpu = _timed(run_raw, args.repeat)
-                nr_ms, nr_cpu = _timed(lambda run_raw=run_raw, r=raw_nr: run_raw(raw=r), args.repeat)
-                cells = [f"{raw_ms:7.1f} [{raw_cpu:6.1f}] {n_rays / raw_ms / 1e3:5.2f}", f"{nr_ms:8.1f}"]
-                for be, rep in ((emb, args.repeat), (mjb, 1)):
-                    if be is None:
-                        cells.append(f"{'-':>24s}")
-                        continue
-                    be.set_threads(k)
+                emb.set_threads(k)
 
-                    def run(be=be, lidar=lidar, c=compiled, data=data) -> None:  # type: ignore[no-untyped-def]
+                def run_emb(be=emb, lidar=lidar, c=compiled, data=data) -> None:  # type: ignore[no-untyped-def]
+                    simulate_sweep(c, data, lidar, t_end, np.random.default_rng(0), be)
+
+                fns = {
+                    "raw": run_raw,
+                    "raw-nr": lambda run_raw=run_raw, r=raw_nr: run_raw(raw=r),
+                    "embree": run_emb,
+                }
+                res = _rounds(fns, args.repeat)
+                med = {
+                    n: (1e3 * statistics.median(w), 1e3 * statistics.median(c)) for n, (w, c) in res.items()
+                }
+                (raw_ms, raw_cpu), (nr_ms, _), (ms, cpu) = med["raw"], med["raw-nr"], med["embree"]
+                x_wall = _paired_ratio(res["raw"][0], res["embree"][0])
+                x_cpu = _paired_ratio(res["raw"][1], res["embree"][1])
+                x_nr = _paired_ratio(res["raw-nr"][0], res["embree"][0])
+                cells = [
+                    f"{raw_ms:7.1f} [{raw_cpu:6.1f}] {n_rays / raw_ms / 1e3:5.2f}",
+                    f"{nr_ms:8.1f}",
+                    f"{ms:7.1f} [{cpu:6.1f}] {n_rays / ms / 1e3:5.2f} {x_wall:4.2f}x [{x_cpu:4.2f}x]",
+                    f"{x_nr:7.2f}x",
+                ]
+                if mjb is None:
+                    cells.append(f"{'-':>24s}")
+                else:
+                    mjb.set_threads(k)
+
+                    def run_mj(be=mjb, lidar=lidar, c=compiled, data=data) -> None:  # type: ignore[no-untyped-def]
                         simulate_sweep(c, data, lidar, t_end, np.random.default_rng(0), be)
 
-                    ms, cpu = _timed(run, rep)
-                    ratio = f" {raw_ms / ms:4.2f}x [{raw_cpu / cpu:4.2f}x]" if be is emb else ""
-                    cells.append(f"{ms:7.1f} [{cpu:6.1f}] {n_rays / ms / 1e3:5.2f}{ratio}")
-                    if be is emb:
-                        cells.append(f"{nr_ms / ms:7.2f}x")
+                    mj_ms, mj_cpu = _timed(run_mj, 1)
+                    cells.append(f"{mj_ms:7.1f} [{mj_cpu:6.1f}] {n_rays / mj_ms / 1e3:5.2f}")
                 tag = f"{preset}/{lidar.name}"
                 row = f"{cells[0]:>24s}  {cells[1]:>8s}  {cells[2]:>33s}  {cells[3]:>8s}  {cells[4]:>24s}"
                 print(f"{tag:26s} {n_rays:7d} {len(sweep):7d} {k:3d}  {row}", flush=True)

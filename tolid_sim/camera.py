@@ -600,15 +600,18 @@ class RigRenderer:
         return float(np.float32(self.model.vis.map.zfar * self.model.stat.extent))
 
     def _metric_depth(self, zbuf: np.ndarray) -> np.ndarray:
-        """Reversed-Z window depth (mjDEPTH_ZEROFAR) -> metric z (m), with glFrustum's float32 terms."""
+        """Reversed-Z window depth (mjDEPTH_ZEROFAR) -> metric z (m), with glFrustum's float32 terms.
+
+        z = d / (zbuf + c) in float32: both terms are positive (no cancellation), so the result is within
+        ~2 float32 roundings (1.2e-7 relative) of the float64 evaluation.
+        """
         near = np.float32(self.model.vis.map.znear * self.model.stat.extent)
         far = np.float32(self._far)
         c = np.float32(-0.5) * (-(far + near) / (far - near)) - np.float32(0.5)
         d = np.float32(-0.5) * (-(np.float32(2) * far * near) / (far - near))
-        z = zbuf.astype(np.float64)
-        z += np.float64(c)
-        np.divide(np.float64(d), z, out=z)
-        return z.astype(np.float32)
+        z = np.add(zbuf, c, dtype=np.float32)
+        np.divide(d, z, out=z)
+        return z
 
     def _fill_depth_segmentation(
         self,
