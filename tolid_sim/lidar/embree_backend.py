@@ -21,7 +21,7 @@ import numpy as np
 
 from ..scene.core import EGO_BODY, CompiledScene, StaticTrajectory
 from .errors import BackendUnavailable
-from .meshes import SceneMeshes, TriMesh, triangulate
+from .meshes import SceneMeshes, TriMesh, ragged_arange, sealed_in_boxes, static_boxes, triangulate
 from .poses import poser_of
 from .rays import BLOCK, EgoDistanceCache, RayHits, SweepHits, SweepRays
 
@@ -162,15 +162,6 @@ def _rotation_angle(Ra: np.ndarray, Rb: np.ndarray) -> np.ndarray:
     return np.arccos(np.clip((tr - 1.0) / 2.0, -1.0, 1.0))
 
 
-def _ragged_arange(start: np.ndarray, count: np.ndarray) -> np.ndarray:
-    """Concatenation of ``arange(start[i], start[i] + count[i])`` over i."""
-    total = int(count.sum())
-    if total == 0:
-        return np.zeros(0, dtype=np.int64)
-    offsets = np.cumsum(count) - count
-    return np.repeat(start - offsets, count) + np.arange(total)
-
-
 def _knots(rays: SweepRays):  # type: ignore[no-untyped-def]
     """Where moving bodies are posed, for the columns of ``rays``: returns (first, last) column of each
     culling block (local to the chunk), the knot indices (ka, kb) bounding each block, each column's
@@ -296,7 +287,15 @@ class EmbreeBackend:
                 static_parts.append(g.mesh.transformed(poser.pose(g.mocap_id, np.zeros(1))[0]))
             else:
                 movers.append(g)
-        self._static = EmbreeMesh(TriMesh.concat(static_parts))
+        static = TriMesh.concat(static_parts)
+        # Triangles sealed inside static boxes (the terrain under the road slabs) can never be hit
+        # first: left out of the BVH, which makes every ray cheaper (rays over the road no longer
+        # also test the terrain 5 cm below it).
+        data = mujoco.MjData(compiled.model)
+        mujoco.mj_kinematics(compiled.model, data)
+        open_ = ~sealed_in_boxes(static, static_boxes(compiled.model, data))
+        self.n_sealed = int(static.n_triangles - np.count_nonzero(open_))
+        self._static = EmbreeMesh(TriMesh(static.vertices, static.faces[open_], static.tri_geom[open_]))
         self._movers = movers
         self._group_mocap = np.array([g.mocap_id for g in movers], dtype=np.int64)
         self._group_body = np.array([g.body_id for g in movers], dtype=np.int64)
@@ -317,8 +316,6 @@ class EmbreeBackend:
         self._ego = EmbreeMesh(self.meshes.ego)
         self._ego_body = mujoco.mj_name2id(compiled.model, mujoco.mjtObj.mjOBJ_BODY, EGO_BODY)
         self._ego_cache.clear()
-        data = mujoco.MjData(compiled.model)
-        mujoco.mj_kinematics(compiled.model, data)
         self.update(data)
 
     @property
@@ -469,7 +466,7 @@ class EmbreeBackend:
         hi = np.where(inside, M, np.searchsorted(el_sorted, elev + beta + _TOL, "right"))
         count = np.maximum(hi - lo, 0)
         pair = np.repeat(np.arange(sel.size), count)
-        m = order[_ragged_arange(lo, count)]
+        m = order[ragged_arange(lo, count)]
         if pair.size == 0:
             return
         k = k_idx[pair]

@@ -288,6 +288,81 @@ def ego_geoms(model: mujoco.MjModel) -> np.ndarray:
     return on_ego | (model.geom_group == EGO_GEOM_GROUP)
 
 
+SEAL_MARGIN_M = 1e-3
+"""A triangle counts as sealed inside a box only with every vertex at least this far inside it."""
+_SEAL_CELL_M = 8.0
+
+
+def sealed_in_boxes(mesh: TriMesh, boxes: list[tuple[np.ndarray, np.ndarray, np.ndarray]]) -> np.ndarray:
+    """(F,) bool: triangles of ``mesh`` lying :data:`SEAL_MARGIN_M` inside one of the closed ``boxes``
+    (centre (3,), rotation (3, 3), half sizes (3,), all in the mesh's frame).
+
+    No ray starting outside a box reaches a triangle sealed in it before the box itself (the terrain
+    under the road slabs, say), so casters may leave such triangles out; their hits are the same.
+    Candidates come from a 2D grid of triangle centroids, so the cost grows with the boxes' areas.
+    """
+    n = mesh.n_triangles
+    sealed = np.zeros(n, dtype=bool)
+    if n == 0 or not boxes:
+        return sealed
+    v, f = mesh.vertices, mesh.faces
+    centroid = (v.take(f[:, 0], axis=0) + v.take(f[:, 1], axis=0) + v.take(f[:, 2], axis=0)) / 3.0
+    cell = np.floor(centroid[:, :2] / _SEAL_CELL_M).astype(np.int64)
+    lo = cell.min(axis=0)
+    cell -= lo
+    top = cell.max(axis=0)
+    ncol = int(top[1]) + 1
+    key = cell[:, 0] * ncol + cell[:, 1]
+    order = np.argsort(key, kind="stable")
+    key_sorted = key[order]
+    for centre, R, half in boxes:
+        reach = np.abs(R[:2, :]) @ half  # half extent of the box's xy bounding rectangle
+        c0 = np.floor((centre[:2] - reach) / _SEAL_CELL_M).astype(np.int64) - lo
+        c1 = np.floor((centre[:2] + reach) / _SEAL_CELL_M).astype(np.int64) - lo
+        c0, c1 = np.maximum(c0, 0), np.minimum(c1, top)
+        if np.any(c1 < c0):
+            continue
+        rows = np.arange(c0[0], c1[0] + 1)
+        k_lo = rows * ncol + c0[1]
+        a = np.searchsorted(key_sorted, k_lo, "left")
+        b = np.searchsorted(key_sorted, k_lo + (c1[1] - c0[1]), "right")
+        cand = order[ragged_arange(a, np.maximum(b - a, 0))]
+        inner = half - SEAL_MARGIN_M
+        cand = cand[np.all(np.abs((centroid[cand] - centre) @ R) <= inner, axis=1)]  # centroid first
+        if cand.size == 0:
+            continue
+        local = (v[f[cand]] - centre) @ R  # (n, 3, 3) vertices in the box frame
+        inside = np.all(np.abs(local) <= inner, axis=(1, 2))
+        sealed[cand[inside]] = True
+    return sealed
+
+
+def ragged_arange(start: np.ndarray, count: np.ndarray) -> np.ndarray:
+    """Concatenation of ``arange(start[i], start[i] + count[i])`` over i."""
+    total = int(count.sum())
+    if total == 0:
+        return np.zeros(0, dtype=np.int64)
+    offsets = np.cumsum(count) - count
+    return np.repeat(start - offsets, count) + np.arange(total)
+
+
+def static_boxes(
+    model: mujoco.MjModel, data: mujoco.MjData
+) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """(centre, rotation, half sizes) in the world of every box geom the casters see that never moves."""
+    root = mocap_root(model)
+    keep = (
+        (model.geom_type == _G.mjGEOM_BOX)
+        & (root[model.geom_bodyid] < 0)
+        & ~invisible_geoms(model)
+        & ~ego_geoms(model)
+    )
+    return [
+        (data.geom_xpos[g].copy(), data.geom_xmat[g].reshape(3, 3).copy(), model.geom_size[g].copy())
+        for g in np.flatnonzero(keep)
+    ]
+
+
 def triangulate(model: mujoco.MjModel) -> SceneMeshes:
     """Triangulate every visible geom of ``model`` (posed at its default configuration)."""
     data = mujoco.MjData(model)

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import trimesh
 
+from tolid_sim import geometry
 from tolid_sim.errors import UserError
 from tolid_sim.lidar import (
     BackendUnavailable,
@@ -272,3 +273,53 @@ def test_moving_bodies_normals_match_mujoco() -> None:
     np.testing.assert_array_equal(s[0].geom, s[1].geom)
     np.testing.assert_allclose(s[0].range_m, s[1].range_m, atol=FLOAT_TOL_M)
     np.testing.assert_allclose(s[0].intensity, s[1].intensity, rtol=1e-3, atol=1e-2)
+
+
+def test_sealed_triangles_are_those_strictly_inside_a_box() -> None:
+    from tolid_sim.lidar.meshes import TriMesh, sealed_in_boxes
+
+    R = geometry.yaw_matrix(0.4)
+    box = (np.array([10.0, -3.0, -0.2]), R, np.array([6.0, 2.0, 0.2]))
+    local = np.array(
+        [
+            [[0, 0, -0.05], [1, 0, -0.05], [0, 1, -0.05]],  # inside: sealed
+            [[0, 0, 0.2], [1, 0, 0.2], [0, 1, 0.2]],  # on the top face: visible
+            [[5.9, 0, -0.05], [6.5, 0, -0.05], [5.9, 1, -0.05]],  # pokes out of the end: visible
+            [[-5.0, -1.0, -0.15], [5.0, 1.0, 0.1], [0, 1.9, -0.19]],  # long but inside: sealed
+        ]
+    )
+    tri = local @ R.T + box[0]
+    mesh = TriMesh(tri.reshape(-1, 3), np.arange(12, dtype=np.int32).reshape(4, 3), np.zeros(4, np.int32))
+    np.testing.assert_array_equal(sealed_in_boxes(mesh, [box]), [True, False, False, True])
+    far = (box[0] + [100.0, 0, 0], np.eye(3), np.ones(3))
+    np.testing.assert_array_equal(sealed_in_boxes(mesh, [far]), [False] * 4)
+
+
+@needs_embree
+def test_terrain_sealed_under_a_slab_changes_no_hit() -> None:
+    """A height field running through a road slab: the backend drops its sealed triangles, and both
+    backends still agree on every ray, grazing ones along the slab's edge included."""
+    spec = core.new_spec("sealed")
+    rng = np.random.default_rng(3)
+    heights = np.full((21, 21), 0.35)  # MuJoCo rescales the data to [0, 1]: z = -0.05 under the slab
+    heights[0, 0], heights[-1, -1] = 0.0, 1.0
+    spec.add_hfield(
+        name="terrain", size=[20, 20, 1, 0.5], nrow=21, ncol=21, userdata=heights.ravel().tolist()
+    )
+    g = spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_HFIELD, hfieldname="terrain", pos=[0, 0, -0.4])
+    core.label_geom(g, "terrain", 0, 0.3)
+    g = spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=[12, 4, 0.2], pos=[0, 0, -0.2])
+    core.label_geom(g, "road", 0, 0.1)
+    core.add_ego_body(spec, *TINY_EGO)
+    c = core.Scene(mjspec=spec, ego_trajectory=core.StaticTrajectory(np.eye(4))).compile()
+    emb = make_backend("embree", c, threads=1)
+    assert emb.n_sealed > 0
+    n = 4000
+    o = np.column_stack([rng.uniform(-15, 15, n), rng.uniform(-6, 6, n), np.full(n, 2.0)])
+    d = np.column_stack([rng.normal(0, 0.5, n), rng.normal(0, 0.5, n), -np.ones(n)])
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    res = [make_backend("mujoco", c, threads=1).cast(o, d), emb.cast(o, d)]
+    np.testing.assert_array_equal(res[0].hit, res[1].hit)
+    np.testing.assert_array_equal(res[0].geom, res[1].geom)
+    both = res[0].hit
+    np.testing.assert_allclose(res[0].dist[both], res[1].dist[both], atol=2e-4)
