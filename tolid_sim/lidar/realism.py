@@ -55,6 +55,13 @@ def add_range_noise(dist: np.ndarray, std: float, rng: np.random.Generator) -> n
     return out
 
 
+def _return_power(
+    dist: np.ndarray, cos_incidence: np.ndarray, reflectivity: np.ndarray, attenuation: float
+) -> np.ndarray:
+    """ρ·|cos θ|·exp(−2a·d): the share of the emitted power a surface returns (in [0, 1] up to rounding)."""
+    return np.clip(reflectivity, 0.0, 1.0) * np.abs(cos_incidence) * np.exp(-2.0 * attenuation * dist)
+
+
 def unit_intensity(
     model: Intensity, dist: np.ndarray, cos_incidence: np.ndarray, reflectivity: np.ndarray
 ) -> np.ndarray:
@@ -63,7 +70,7 @@ def unit_intensity(
     if model.model == "carla":
         out = np.exp(-a * dist)
     else:
-        out = np.clip(reflectivity, 0.0, 1.0) * np.abs(cos_incidence) * np.exp(-2.0 * a * dist)
+        out = _return_power(dist, cos_incidence, reflectivity, a)
     return np.clip(out, 0.0, 1.0)
 
 
@@ -72,7 +79,16 @@ def snr(
 ) -> np.ndarray:
     """Relative received power ρ·|cos θ|·exp(−2a·d)/d² of the physical drop model."""
     d = np.maximum(dist, 1e-6)
-    return np.clip(reflectivity, 0.0, 1.0) * np.abs(cos_incidence) * np.exp(-2.0 * attenuation * d) / d**2
+    return _return_power(d, cos_incidence, reflectivity, attenuation) / (d * d)
+
+
+def _physical_keep(drop: Drop, snr_value: np.ndarray) -> np.ndarray:
+    """(1 − general_rate)·σ((ln SNR − ln threshold) / softness), as 1 / (1 + (threshold / SNR)^(1/softness))
+    (the same function without a log and an exp when softness is 1; SNR 0 gives 0)."""
+    ratio = drop.snr_threshold / np.maximum(snr_value, 1e-30)
+    if drop.softness != 1.0:
+        ratio = ratio ** (1.0 / drop.softness)
+    return (1.0 - drop.general_rate) / (1.0 + ratio)
 
 
 def keep_probability(
@@ -92,11 +108,23 @@ def keep_probability(
         beta = 1.0 - drop.zero_intensity
         p = np.where(intensity < drop.intensity_limit, np.clip(alpha * intensity + beta, 0.0, 1.0), 1.0)
         return base * p
-    x = (
-        np.log(np.maximum(snr(dist, cos_incidence, reflectivity, attenuation), 1e-30))
-        - np.log(drop.snr_threshold)
-    ) / drop.softness
-    return base / (1.0 + np.exp(-np.clip(x, -60.0, 60.0)))
+    return _physical_keep(drop, snr(dist, cos_incidence, reflectivity, attenuation))
+
+
+def intensity_and_keep(
+    model: Intensity, drop: Drop, dist: np.ndarray, cos_incidence: np.ndarray, reflectivity: np.ndarray
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """(:func:`unit_intensity`, :func:`keep_probability` or None for ``drop: none``) of returns at ranges
+    ``dist`` > 0, sharing the return power when both models are physical (one exp instead of two)."""
+    if model.model != "physical" or drop.model != "physical":
+        inten = unit_intensity(model, dist, cos_incidence, reflectivity)
+        if drop.model == "none":
+            return inten, None
+        keep = keep_probability(drop, inten, dist, cos_incidence, reflectivity, model.atmosphere_attenuation)
+        return inten, keep
+    d = np.maximum(dist, 1e-6)
+    power = _return_power(d, cos_incidence, reflectivity, model.atmosphere_attenuation)
+    return np.clip(power, 0.0, 1.0), _physical_keep(drop, power / (d * d))
 
 
 def sample_keep(

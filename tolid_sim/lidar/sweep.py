@@ -285,13 +285,9 @@ def _returns(ctx: _Context, caster: RayCaster, rays: SweepRays) -> dict[str, np.
     cos_inc = np.abs(nx * v[:, 0] + ny * v[:, 1] + nz * v[:, 2]) / np.maximum(
         np.sqrt(nx * nx + ny * ny + nz * nz), np.float32(1e-30)
     )
-    r_model = np.maximum(measured, np.float32(0.0))
-    inten = realism.unit_intensity(lidar.intensity, r_model, cos_inc, refl)
+    inten, p_keep = realism.intensity_and_keep(lidar.intensity, lidar.drop, measured, cos_inc, refl)
     valid_n = int(np.count_nonzero(in_range))
-    if ctx.uniform is not None:
-        p_keep = realism.keep_probability(
-            lidar.drop, inten, r_model, cos_inc, refl, lidar.intensity.atmosphere_attenuation
-        )
+    if ctx.uniform is not None and p_keep is not None:
         in_range &= ctx.uniform[k0 * J : k1 * J][hit_idx] < p_keep
     final = np.flatnonzero(in_range)
     idx = hit_idx[final]
