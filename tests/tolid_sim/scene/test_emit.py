@@ -63,7 +63,8 @@ def test_batched_boxes_give_the_same_ray_hits_as_primitives():
     hit = out["single"] > 0
     assert hit.sum() > 300
     np.testing.assert_array_equal(out["batched"] > 0, hit)
-    np.testing.assert_allclose(out["batched"][hit], out["single"][hit], atol=1e-5)  # vertices are stored to 1 µm
+    # mesh vertices are stored to 1 µm
+    np.testing.assert_allclose(out["batched"][hit], out["single"][hit], atol=1e-5)
 
 
 def test_box_mesh_faces_point_outwards():
