@@ -3,10 +3,11 @@
 Runs the same job with 1 and with 2 workers side by side and prints frames/s, their ratio and the
 share of worker time in scene building, ray casting, rendering, encoding and writing.
 
-    .venv/bin/python bench/generate.py [--scenes 2] [--frames 10] [--rig nuscenes]
+    .venv/bin/python bench/generate.py [--scenes 2] [--frames 40] [--rig nuscenes]
 
-Each worker builds its scene once (about 2.5 s: recipe, MuJoCo compile, BVH, GL context), so short
-scenes pay more per keyframe; a nuScenes scene has 40 keyframes.
+The default scene length is a nuScenes scene's: 40 keyframes (20 s at 2 Hz). Each worker starts a
+process and builds its scene once (about 4 s together: imports, recipe, MuJoCo compile, BVH, GL
+context), so shorter scenes pay more per keyframe (``--frames 10``: about 15 % less throughput).
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ def main() -> None:
     parser.add_argument("--rig", default="nuscenes")
     parser.add_argument("--scene", default="urban")
     parser.add_argument("--scenes", type=int, default=2)
-    parser.add_argument("--frames", type=int, default=10)
+    parser.add_argument("--frames", type=int, default=40)
     parser.add_argument("--workers", type=int, nargs="+", default=[1, 2])
     args = parser.parse_args()
     job = make_job([args.rig], args.scene, args.scenes, args.frames, seed=0, keyframe_every=1)
