@@ -209,6 +209,8 @@ def write_report(result: StudyResult) -> Path:
     lines.append("")
     lines.append(f"Samples per rig: train {info.get('train_samples')}, val {info.get('val_samples')}.")
     lines.append("")
+    if info.get("verify"):
+        lines += _verify_table(info["verify"])
     for n, src in info.get("backbones", {}).items():
         lines.append(f"- {n}: {src}")
     lines.append("")
@@ -225,3 +227,27 @@ def write_report(result: StudyResult) -> Path:
     }
     (out / "results.json").write_text(json.dumps(record, indent=2, default=str) + "\n")
     return path
+
+
+def _verify_table(verified: dict[str, dict]) -> list[str]:
+    """Markdown lines: each generated corpus' ``tolid-sim verify`` figures (all cameras together)."""
+    lines = [
+        "Generated corpora, `tolid-sim verify` (integrity passed; LiDAR points against the stored depth and"
+        " class images, all cameras):",
+        "",
+        "| corpus | samples | points | compared | depth median abs err (cm) | p99 rel err (%)"
+        " | class agreement (%) | visibility violations |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for name, v in verified.items():
+        c, s = v.get("counts", {}), v.get("consistency", {})
+        if s:
+            figures = (
+                f"{s['n_compared']} | {100 * s['median_abs_depth_error_m']:.2f} | "
+                f"{100 * s['p99_rel_depth_error']:.2f} | {100 * s['class_agreement']:.2f} | "
+                f"{s['visibility_violations']}"
+            )
+        else:
+            figures = "- | - | - | - | -"
+        lines.append(f"| {name} | {c.get('samples', '-')} | {c.get('points', '-')} | {figures} |")
+    return [*lines, ""]

@@ -203,6 +203,28 @@ def _generate_split(s: StudySettings, out: Path, seed: int, scenes: int) -> dict
     return generate(job, out, workers=s.workers, progress=sys.stderr.isatty())
 
 
+def _verify_corpora(roots: dict[str, Path], rigs: list[str]) -> dict[str, dict]:
+    """``tolid-sim verify`` of every generated corpus (integrity, then projection consistency over all
+    cameras), logged; a corpus that fails stops the study before any training."""
+    from tolid_sim.verify import verify_corpus
+
+    out = {}
+    for split, root in roots.items():
+        for rig in rigs:
+            report = verify_corpus(root / rig)
+            log.info("%s", report.text())
+            if not report.ok:
+                raise UserError(
+                    f"study: the generated corpus {root / rig} fails verify ({len(report.problems)} "
+                    f"problem(s), first: {report.problems[0]}); delete that folder and rerun the study"
+                )
+            out[f"{split}/{rig}"] = {
+                "counts": report.counts,
+                "consistency": report.consistency.get("all cameras", {}),
+            }
+    return out
+
+
 def _complete(root: Path) -> bool:
     try:
         return bool(json.loads((root / "manifest.json").read_text()).get("complete"))
@@ -297,6 +319,11 @@ def run_study(
         "val": make(gen_s, val_root, s.seed + VAL_SEED_OFFSET, s.val_scenes),
     }
     seconds["generate"] = time.perf_counter() - tic
+    verified: dict[str, dict] = {}
+    if make_corpora is None:
+        tic = time.perf_counter()
+        verified = _verify_corpora({"train": train_root, "val": val_root}, rigs)
+        seconds["verify"] = time.perf_counter() - tic
     pre_overrides = [*s.pretrain_overrides, f"seed={s.seed}"]
     backbones: dict[str, Backbone] = {"random-init": load_backbone(None, s.pretrain, overrides=pre_overrides)}
     tic = time.perf_counter()
@@ -344,6 +371,7 @@ def run_study(
             "settings": asdict(s),
             "command": command,
             "generate": gen,
+            "verify": verified,
             "train_samples": {r: len(c) for r, c in trains.items()},
             "val_samples": {r: len(c) for r, c in vals.items()},
             "backbones": {n: b.source for n, b in backbones.items()},

@@ -10,9 +10,11 @@ import dataclasses
 import json
 from pathlib import Path
 
+import pytest
 import yaml
 
 from tolid.downstream.study import STUDY_PRESETS, run_study
+from tolid_sim.errors import UserError
 from tolid_sim.scene.recipe import load_recipe
 
 REPO = Path(__file__).resolve().parents[3]
@@ -58,7 +60,22 @@ def test_minimal_study_writes_complete_report(tmp_path: Path):
             assert json.loads((out / "corpora" / split / rig / "manifest.json").read_text())["complete"]
     assert (out / "rigs" / "nuscenes.yaml").is_file()  # the camera-scaled rig actually generated
     assert (out / "pretrain" / "all" / "checkpoints").is_dir()
+    # every generated corpus passed `tolid-sim verify`, and the report says so with its figures
+    assert sorted(record["verify"]) == [
+        "train/nuscenes",
+        "train/semantickitti",
+        "val/nuscenes",
+        "val/semantickitti",
+    ]
+    for name, v in record["verify"].items():
+        assert v["counts"]["samples"] == 1 and v["counts"]["points"] > 1000, name
+        assert f"| {name} | 1 |" in report, name
     # a rerun reuses the corpora and the finished pretraining, and gives the same matrices
     again = run_study(s, out, None)
     assert again.miou == result.miou
     assert again.seconds["generate"] < result.seconds["generate"]
+    # a corpus damaged after generation stops the study, naming the corpus and the file
+    cloud = next((out / "corpora" / "val" / "semantickitti" / "samples").rglob("*.pcd.bin"))
+    cloud.write_bytes(cloud.read_bytes()[:-7])
+    with pytest.raises(UserError, match=r"val/semantickitti fails verify .*pcd\.bin"):
+        run_study(s, out, None)
