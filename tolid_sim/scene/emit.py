@@ -7,8 +7,9 @@ scene is posed kinematically, never simulated.
 
 Boxes of one look and one label (same class, instance, reflectivity, untextured material and colour)
 are emitted as one mesh geom of their faces per :data:`BATCH_TILE_M` tile (static) or per body
-(agents): a rasteriser pays per draw (on llvmpipe a separate box costs ~4x its pixels), lane markings
-alone are ~700 boxes in a city, and a label is all a sensor reports of a geom.
+(agents). A rasteriser pays per draw call (on llvmpipe at 1600x900, 1,000 separate boxes took 140 ms and
+the same boxes as one mesh 60 ms), lane markings alone are ~700 boxes in a city, and a label is all a
+sensor reports of a geom.
 """
 
 from __future__ import annotations
@@ -100,8 +101,8 @@ def boxes_mesh(boxes: list[Part]) -> tuple[np.ndarray, np.ndarray]:
     pos = np.array([b.pos for b in boxes], dtype=np.float64)
     R = np.empty((len(boxes), 3, 3))
     for i, b in enumerate(boxes):
-        R[i] = geometry.quat_to_matrix(np.asarray(b.quat) / np.linalg.norm(b.quat)) if b.quat is not None \
-            else geometry.yaw_matrix(b.yaw)  # fmt: skip
+        q = None if b.quat is None else np.asarray(b.quat, dtype=np.float64)
+        R[i] = geometry.yaw_matrix(b.yaw) if q is None else geometry.quat_to_matrix(q / np.linalg.norm(q))
     verts = np.einsum("nij,nvj->nvi", R, _BOX_VERTS[None] * half[:, None, :]) + pos[:, None, :]
     faces = _BOX_FACES[None] + 24 * np.arange(len(boxes))[:, None, None]
     return verts.reshape(-1, 3), faces.reshape(-1, 3)
