@@ -38,7 +38,7 @@ cameras:
      mount: {translation: [1.04, 0.48, 1.59], yaw_deg: 108.6}, rate_hz: 12}
   - {name: CAM_FRONT_LEFT, size: [1600, 900], intrinsics: {fx: 1272.6, fy: 1272.6, cx: 826.6, cy: 479.8},
      mount: {translation: [1.52, 0.49, 1.51], yaw_deg: 55.2}, rate_hz: 12}
-# Fast images (no multisampling, no shadows): about 1 nuScenes keyframe/s on 2 CPU cores; set
+# Fast images (no multisampling, no shadows): 1.3-1.6 nuScenes keyframes/s on 2 CPU cores; set
 # quality: medium and shadows: true for 4x multisampling and sun shadows at about 0.4 keyframe/s.
 render: {shadows: false, quality: low, jpeg_quality: 90}
 ego: {length: 4.084, width: 1.730, height: 1.562, rear_overhang: 0.75}   # Renault Zoe; overhang approx.

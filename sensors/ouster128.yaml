@@ -20,7 +20,7 @@ cameras:
   - {name: CAM_LEFT, size: [1280, 720], intrinsics: {hfov_deg: 100.0}, mount: {translation: [1.1, 0.4, 1.7], yaw_deg: 90.0}}
   - {name: CAM_BACK, size: [1280, 720], intrinsics: {hfov_deg: 100.0}, mount: {translation: [0.6, 0.0, 1.7], yaw_deg: 180.0}}
   - {name: CAM_RIGHT, size: [1280, 720], intrinsics: {hfov_deg: 100.0}, mount: {translation: [1.1, -0.4, 1.7], yaw_deg: -90.0}}
-# Fast images (no multisampling, no shadows): about 1 nuScenes keyframe/s on 2 CPU cores; set
+# Fast images (no multisampling, no shadows): 1.3-1.6 nuScenes keyframes/s on 2 CPU cores; set
 # quality: medium and shadows: true for 4x multisampling and sun shadows at about 0.4 keyframe/s.
 render: {shadows: false, quality: low, jpeg_quality: 90}
 ego: {length: 4.6, width: 1.9, height: 1.6, rear_overhang: 1.0}

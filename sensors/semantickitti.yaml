@@ -28,7 +28,7 @@ cameras:
   # KITTI P2 (rectified cam2): fx = fy = 721.54, principal point (609.56, 172.85).
   - {name: CAM2, size: [1242, 375], intrinsics: {fx: 721.54, fy: 721.54, cx: 609.56, cy: 172.85},
      mount: {translation: [1.27, 0.06, 1.65], yaw_deg: 0.0}, rate_hz: 10}
-# Fast images (no multisampling, no shadows): about 1 nuScenes keyframe/s on 2 CPU cores; set
+# Fast images (no multisampling, no shadows): 1.3-1.6 nuScenes keyframes/s on 2 CPU cores; set
 # quality: medium and shadows: true for 4x multisampling and sun shadows at about 0.4 keyframe/s.
 render: {shadows: false, quality: low, jpeg_quality: 90}
 ego: {length: 4.77, width: 1.82, height: 1.47, rear_overhang: 1.0}   # VW Passat B6 wagon, approx.

@@ -41,7 +41,7 @@ cameras:
      mount: {translation: [-1.50, -0.10, 2.12], yaw_deg: -135.0}, rate_hz: 10}
   - {name: REAR_RIGHT, size: [1920, 1280], intrinsics: {fx: 2055.0, fy: 2055.0, cx: 960.0, cy: 640.0},
      mount: {translation: [-1.50, 0.10, 2.12], yaw_deg: 135.0}, rate_hz: 10}
-# Fast images (no multisampling, no shadows): about 1 nuScenes keyframe/s on 2 CPU cores; set
+# Fast images (no multisampling, no shadows): 1.3-1.6 nuScenes keyframes/s on 2 CPU cores; set
 # quality: medium and shadows: true for 4x multisampling and sun shadows at about 0.4 keyframe/s.
 render: {shadows: false, quality: low, jpeg_quality: 90}
 ego: {length: 4.95, width: 1.99, height: 1.78, rear_overhang: 1.0}   # Chrysler Pacifica, approx.

@@ -341,7 +341,7 @@ class CameraSpec(_Strict):
 class RenderSettings(_Strict):
     """Camera image settings, the same for every camera of the rig (see ``tolid_sim.camera.QUALITY``).
 
-    The defaults (``low``: no multisampling; no shadows) keep a nuScenes rig at about 1 keyframe/s
+    The defaults (``low``: no multisampling; no shadows) keep a nuScenes rig at 1.3-1.6 keyframes/s
     on two CPU cores with Mesa's llvmpipe; 4x multisampling (``medium``) or sun shadows each add about
     0.15 s per 1600x900 image there (``bench/generate.py``). Depth and labels never depend on them.
     """
