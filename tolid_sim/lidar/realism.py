@@ -84,11 +84,18 @@ def snr(
 
 def _physical_keep(drop: Drop, snr_value: np.ndarray) -> np.ndarray:
     """(1 − general_rate)·σ((ln SNR − ln threshold) / softness), as 1 / (1 + (threshold / SNR)^(1/softness))
-    (the same function without a log and an exp when softness is 1; SNR 0 gives 0)."""
-    ratio = drop.snr_threshold / np.maximum(snr_value, 1e-30)
-    if drop.softness != 1.0:
-        ratio = ratio ** (1.0 / drop.softness)
-    return (1.0 - drop.general_rate) / (1.0 + ratio)
+    (the same function without a log and an exp when softness is 1); SNR 0 gives 0."""
+    snr_value = np.asarray(snr_value)
+    ratio = np.divide(
+        drop.snr_threshold,
+        snr_value,
+        out=np.full(snr_value.shape, np.inf, snr_value.dtype),
+        where=snr_value > 0,
+    )
+    with np.errstate(over="ignore"):  # a ratio overflowing to inf is a sure drop (p = 0), as it should be
+        if drop.softness != 1.0:
+            ratio = ratio ** (1.0 / drop.softness)
+        return (1.0 - drop.general_rate) / (1.0 + ratio)
 
 
 def keep_probability(

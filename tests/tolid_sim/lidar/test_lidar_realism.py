@@ -137,3 +137,23 @@ def test_divergence_nearest_return_wins() -> None:
         np.testing.assert_allclose(np.linalg.norm(s.points, axis=1), s.range_m, rtol=1e-5)
     # 0.1 m pole at 10 m spans 10 mrad; ±10 mrad of divergence widens it by ~20 mrad of columns.
     assert counts[7] > 2 * counts[1]
+
+
+@pytest.mark.parametrize("softness", [1.0, 0.5, 2.0])
+def test_physical_keep_probability_is_the_logistic_of_the_log_snr_ratio(softness: float) -> None:
+    from tolid_sim.lidar import realism
+    from tolid_sim.spec import Drop, Intensity
+
+    drop = Drop(model="physical", general_rate=0.02, snr_threshold=1e-5, softness=softness)
+    model = Intensity(model="physical", atmosphere_attenuation=0.004)
+    d = np.linspace(0.5, 150.0, 200).astype(np.float32)
+    cos = np.linspace(0.05, 1.0, 200).astype(np.float32)
+    refl = np.full(200, 0.4, np.float32)
+    snr = 0.4 * cos.astype(np.float64) * np.exp(-2 * 0.004 * d.astype(np.float64)) / d.astype(np.float64) ** 2
+    expected = 0.98 / (1 + np.exp(-(np.log(snr) - np.log(1e-5)) / softness))
+    got = realism.keep_probability(drop, None, d, cos, refl, 0.004)
+    np.testing.assert_allclose(got, expected, rtol=1e-5, atol=1e-7)
+    inten, keep = realism.intensity_and_keep(model, drop, d, cos, refl)  # the fused pass agrees
+    np.testing.assert_allclose(keep, expected, rtol=1e-5, atol=1e-7)
+    np.testing.assert_allclose(inten, realism.unit_intensity(model, d, cos, refl), rtol=1e-6)
+    assert np.all(realism.keep_probability(drop, None, d, cos * 0, refl, 0.004) == 0)  # no power: dropped
