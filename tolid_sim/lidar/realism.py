@@ -46,15 +46,6 @@ def draw_uniform(n: int, drop: Drop, rng: np.random.Generator) -> np.ndarray | N
     return rng.random(n, dtype=np.float32)
 
 
-def add_range_noise(dist: np.ndarray, std: float, rng: np.random.Generator) -> np.ndarray:
-    """``dist`` plus Gaussian noise of standard deviation ``std`` metres (returned as a new array)."""
-    noise = draw_noise(int(np.size(dist)), std, rng)
-    out = np.array(dist, dtype=np.float64, copy=True)
-    if noise is not None:
-        out += noise.reshape(out.shape)
-    return out
-
-
 def _return_power(
     dist: np.ndarray, cos_incidence: np.ndarray, reflectivity: np.ndarray, attenuation: float
 ) -> np.ndarray:
@@ -78,8 +69,16 @@ def snr(
     dist: np.ndarray, cos_incidence: np.ndarray, reflectivity: np.ndarray, attenuation: float
 ) -> np.ndarray:
     """Relative received power ρ·|cos θ|·exp(−2a·d)/d² of the physical drop model."""
+    return _power_and_snr(dist, cos_incidence, reflectivity, attenuation)[1]
+
+
+def _power_and_snr(
+    dist: np.ndarray, cos_incidence: np.ndarray, reflectivity: np.ndarray, attenuation: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """(return power, SNR) at range max(dist, 1 µm): the SNR is the power over d²."""
     d = np.maximum(dist, 1e-6)
-    return _return_power(d, cos_incidence, reflectivity, attenuation) / (d * d)
+    power = _return_power(d, cos_incidence, reflectivity, attenuation)
+    return power, power / (d * d)
 
 
 def _physical_keep(drop: Drop, snr_value: np.ndarray) -> np.ndarray:
@@ -129,22 +128,5 @@ def intensity_and_keep(
             return inten, None
         keep = keep_probability(drop, inten, dist, cos_incidence, reflectivity, model.atmosphere_attenuation)
         return inten, keep
-    d = np.maximum(dist, 1e-6)
-    power = _return_power(d, cos_incidence, reflectivity, model.atmosphere_attenuation)
-    return np.clip(power, 0.0, 1.0), _physical_keep(drop, power / (d * d))
-
-
-def sample_keep(
-    drop: Drop,
-    intensity: np.ndarray,
-    dist: np.ndarray,
-    cos_incidence: np.ndarray,
-    reflectivity: np.ndarray,
-    attenuation: float,
-    rng: np.random.Generator,
-) -> np.ndarray:
-    """Boolean mask of returns kept by the drop model (one uniform draw per return)."""
-    if drop.model == "none":
-        return np.ones(np.shape(dist), dtype=bool)
-    u = rng.random(np.shape(dist))
-    return u < keep_probability(drop, intensity, dist, cos_incidence, reflectivity, attenuation)
+    power, snr_value = _power_and_snr(dist, cos_incidence, reflectivity, model.atmosphere_attenuation)
+    return np.clip(power, 0.0, 1.0), _physical_keep(drop, snr_value)
