@@ -79,10 +79,9 @@ def png_bytes(image: np.ndarray) -> bytes:
     label images come within ~20 % of PIL's adaptive filtering (which tries every filter on every row)
     at a tenth of its time.
     """
-    if image.dtype not in (np.uint8, np.uint16) or image.ndim not in (2, 3):
-        raise ValueError(f"png_bytes: expected (H, W[, 3]) uint8 or uint16, got {image.shape} {image.dtype}")
-    channels = 1 if image.ndim == 2 else image.shape[2]
-    if channels not in _PNG_COLOR_TYPE or (channels == 3 and image.dtype != np.uint8):
+    channels = 1 if image.ndim == 2 else image.shape[-1]
+    kinds = {np.dtype(np.uint8): (1, 3), np.dtype(np.uint16): (1,)}  # dtype -> channel counts PNG stores
+    if image.ndim not in (2, 3) or channels not in kinds.get(image.dtype, ()):
         raise ValueError(f"png_bytes: expected (H, W[, 3]) uint8 or uint16, got {image.shape} {image.dtype}")
     H, W = image.shape[:2]
     with timed("encode"):
