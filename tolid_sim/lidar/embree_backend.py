@@ -20,8 +20,9 @@ import mujoco
 import numpy as np
 
 from ..scene.core import EGO_BODY, CompiledScene, StaticTrajectory
+from . import kernels
 from .errors import BackendUnavailable
-from .meshes import SceneMeshes, TriMesh, ragged_arange, sealed_in_boxes, static_boxes, triangulate
+from .meshes import SceneMeshes, TriMesh, sealed_in_boxes, static_boxes, triangulate
 from .poses import poser_of
 from .rays import BLOCK, EgoDistanceCache, RayHits, SweepHits, SweepRays
 
@@ -123,23 +124,14 @@ def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2]
 
 
-def _rows_times(
-    R: np.ndarray, v: np.ndarray, transpose: bool = False, rows: np.ndarray | None = None
-) -> np.ndarray:
-    """(n, 3) rows ``R[i][:, :3] @ v[i]`` (or ``R[i][:, :3].T @ v[i]``) for ``R (n, 3, >=3)``, ``v (n, 3)``;
-    with ``rows (n,)``, ``R[rows[i]]`` instead of ``R[i]`` (each matrix entry gathered as one contiguous
-    1-D array: cheaper than gathering whole matrices when ``R`` has few rows and ``rows`` many).
+def _rows_times(R: np.ndarray, v: np.ndarray, transpose: bool = False) -> np.ndarray:
+    """(n, 3) rows ``R[i][:, :3] @ v[i]`` (or ``R[i][:, :3].T @ v[i]``) for ``R (n, 3, >=3)``, ``v (n, 3)``.
 
     Summed as (x·a + y·b) + z·c per output component, one contiguous-output 1-D pass per component:
     the same arithmetic as broadcasting over (n, 3) slices, several times faster for small inner sizes.
     """
     out = np.empty((v.shape[0], 3), np.result_type(R.dtype, v.dtype))
     x, y, z = v[:, 0], v[:, 1], v[:, 2]
-    if rows is not None:
-        for c in range(3):
-            a, b, d = ((R[:, r, c] if transpose else R[:, c, r]).take(rows) for r in range(3))
-            np.add(a * x + b * y, d * z, out=out[:, c])
-        return out
     for c in range(3):
         if transpose:
             np.add(R[:, 0, c] * x + R[:, 1, c] * y, R[:, 2, c] * z, out=out[:, c])
@@ -458,63 +450,40 @@ class EmbreeBackend:
         # rays are dropped before any body-frame maths, with a wide margin over rounding errors.
         near = _norm(np.take(p, sel, axis=0)) - r[sel]
         near = near - (1e-3 + 1e-4 * np.abs(near))
-        # (3) rays of those columns inside the elevation window (contiguous in sorted elevation).
+        # (3) rays of those columns inside the elevation window (contiguous in sorted elevation),
+        # brought into the body frame and clipped to the sphere in one compiled pass.
         el = rays.ray_elevation
         order = np.argsort(el, kind="stable")
         el_sorted = el[order]
         lo = np.where(inside, 0, np.searchsorted(el_sorted, elev - beta - _TOL, "left"))
         hi = np.where(inside, M, np.searchsorted(el_sorted, elev + beta + _TOL, "right"))
-        count = np.maximum(hi - lo, 0)
-        pair = np.repeat(np.arange(sel.size), count)
-        m = order[ragged_arange(lo, count)]
-        if pair.size == 0:
-            return
-        k = k_idx[pair]
-        ray = k * M + m
-        ok = np.flatnonzero(np.take(dist, ray) >= np.take(near, pair))
-        if ok.size < ray.size:
-            if ok.size == 0:
-                return
-            pair, ray, m, k = np.take(pair, ok), np.take(ray, ok), np.take(m, ok), np.take(k, ok)
         off = rays.ray_azimuth_offset
-        if off.max() - off.min() > 0:  # rays of a column differ in azimuth: per-ray azimuth window
-            a = _wrap(rays.column_azimuth[k] + off[m] - alpha[pair])
-            ok = inside[pair] | (np.abs(a) <= half_w[pair] + _TOL)
-            pair, ray = pair[ok], ray[ok]
-        # Into the body frame (x_local = R^T (x_world - t)), relative to the sphere centre.
-        R_p, t_p = Pk[:, :, :3], Pk[:, :, 3]
-        o_rel = np.matmul((o_s[k_idx] - t_p)[:, None, :], R_p)[:, 0, :] - self._group_centre[g_idx]
-        dw = np.take(rays.dirs_world.reshape(-1, 3), ray, axis=0)
-        R32 = R_p.astype(np.float32)
-        d_l = _rows_times(R32, dw, transpose=True, rows=pair)
-        oc = [o_rel[:, c].take(pair) for c in range(3)]  # contiguous components of each ray's origin
-        b = oc[0] * d_l[:, 0] + oc[1] * d_l[:, 1] + oc[2] * d_l[:, 2]  # _dot(oc, d_l)
-        rad = self._group_radius[g_idx]
-        c_sq = _dot(o_rel, o_rel) - rad * rad  # |oc|^2 - r^2: one per (column, body), gathered per ray
-        disc = b * b - np.take(c_sq, pair)
-        root = np.sqrt(np.maximum(disc, 0.0))
-        t0 = np.maximum(-b - root, 0.0)
-        t1 = -b + root
-        limit = np.minimum(dist[ray] - t0, t1 - t0 + 1e-3)
-        ok = np.flatnonzero((disc >= 0) & (limit > 0))
-        if ok.size == 0:
+        P_sel = np.ascontiguousarray(Pk)
+        org, d_l, limit, ray, pair, t0 = kernels.mover_rays(
+            lo,
+            hi,
+            order,
+            k_idx,
+            np.ascontiguousarray(g_idx),
+            P_sel,
+            near,
+            inside,
+            alpha,
+            half_w,
+            rays.column_azimuth,
+            off,
+            bool(off.max() - off.min() > 0),  # rays of a column differ in azimuth: per-ray window
+            dist,
+            rays.dirs_world.reshape(-1, 3),
+            np.ascontiguousarray(o_s),
+            self._group_centre,
+            self._group_radius,
+            self._cell,
+        )
+        if ray.size == 0:
             return
-        pair, ray, t0, limit = pair[ok], ray[ok], t0[ok], limit[ok]
-        d_l = np.take(d_l, ok, axis=0)
-        org = np.empty((ok.size, 3))
-        gp = g_idx[pair]
-        for c in range(3):
-            np.add(oc[c].take(ok) + t0 * d_l[:, c], self._cell[:, c].take(gp), out=org[:, c])
         d_h, g_h, n_h = self._mover_scene.trace(org, d_l, limit, pool)
-        hit = np.flatnonzero(g_h >= 0)
-        if hit.size == 0:
-            return
-        ray_h, d_tot = ray[hit], (t0[hit] + d_h[hit]).astype(dist.dtype)
-        np.minimum.at(dist, ray_h, d_tot)
-        won = hit[dist[ray_h] == d_tot]  # a ray may meet several bodies: the nearest wins
-        rw = ray[won]
-        geom[rw] = g_h[won]
-        ng[rw] = _rows_times(R32, n_h[won], rows=pair[won])  # rotated by each winning ray's body
+        kernels.merge_mover_hits(dist, geom, ng, ray, pair, t0, d_h, g_h, n_h, P_sel)
 
     def ego_distances(self, rays: SweepRays) -> np.ndarray:
         """(C, M) distance from the sensor to the ego body along each ray (inf if never), cached."""

@@ -1,7 +1,10 @@
-"""Sensor realism, vectorised over all returns of a sweep: range noise, intensity, ray drop.
+"""Sensor realism: range noise, intensity and ray drop, as compiled per-return formulas.
 
-All functions take arrays of one shape (any) and return arrays of that shape; nothing here draws random
-numbers except through the ``rng`` passed in, so the same seed gives the same sweep.
+Intensity and drop are a numba function of one return (:func:`intensity_and_keep_one`), called by
+the sweep kernel (:mod:`.kernels`) inside its loop over rays; the array functions below apply the
+same compiled code to arrays (for inspection and tests). Range noise is drawn for the whole sweep
+grid at once (vectorised Box-Muller). Nothing draws random numbers except through
+the ``rng`` passed to the ``draw_*`` functions, so the same seed gives the same sweep.
 
 Models (parameters from :mod:`tolid_sim.spec`):
 
@@ -12,15 +15,93 @@ Models (parameters from :mod:`tolid_sim.spec`):
   ``general_rate``; a survivor with I < ``intensity_limit`` is kept with probability α·I + β,
   α = ``zero_intensity`` / ``intensity_limit``, β = 1 − ``zero_intensity``. I is this sweep's intensity
   in [0, 1]; with ``intensity.model = carla`` that is exactly CARLA's;
-- drop (``physical``): received-power SNR = ρ·|cos θ|·exp(−2a·d) / d²; a return survives with
-  probability (1 − ``general_rate``) · σ((ln SNR − ln ``snr_threshold``) / ``softness``), σ the logistic.
+- drop (``physical``): received-power SNR = ρ·|cos θ|·exp(−2a·d) / d² (d at least 1 µm); a return
+  survives with probability (1 − ``general_rate``) · σ((ln SNR − ln ``snr_threshold``) / ``softness``),
+  σ the logistic, evaluated as 1 / (1 + (threshold / SNR)^(1/softness)) (SNR 0 gives exactly 0).
 """
 
 from __future__ import annotations
 
+import math
+from typing import NamedTuple
+
+import numba
 import numpy as np
 
 from ..spec import Drop, Intensity
+
+INTENSITY_CARLA, INTENSITY_PHYSICAL = 0, 1
+DROP_NONE, DROP_CARLA, DROP_PHYSICAL = 0, 1, 2
+
+_JIT = {"cache": True, "nogil": True, "error_model": "numpy"}
+
+
+class RealismModel(NamedTuple):
+    """An intensity model and a drop model as the compiled formulas take them: integer codes and
+    ``params (8,) float64`` = [a, scale, 1 − general_rate, α, β, intensity_limit, snr_threshold,
+    1 / softness]."""
+
+    intensity_code: int
+    drop_code: int
+    params: np.ndarray
+
+
+def realism_model(intensity: Intensity, drop: Drop) -> RealismModel:
+    """The :class:`RealismModel` of a spec's ``intensity`` and ``drop`` sections."""
+    alpha = drop.zero_intensity / drop.intensity_limit if drop.intensity_limit > 0 else 0.0
+    params = np.array(
+        [
+            intensity.atmosphere_attenuation,
+            intensity.scale,
+            1.0 - drop.general_rate,
+            alpha,
+            1.0 - drop.zero_intensity,
+            drop.intensity_limit,
+            drop.snr_threshold,
+            1.0 / drop.softness,
+        ],
+        dtype=np.float64,
+    )
+    i_code = INTENSITY_CARLA if intensity.model == "carla" else INTENSITY_PHYSICAL
+    d_code = {"none": DROP_NONE, "carla": DROP_CARLA, "physical": DROP_PHYSICAL}[drop.model]
+    return RealismModel(i_code, d_code, params)
+
+
+@numba.njit(**_JIT)
+def intensity_and_keep_one(
+    i_code: int, d_code: int, params: np.ndarray, dist: float, cos_incidence: float, reflectivity: float
+) -> tuple[float, float]:
+    """(unit intensity in [0, 1], keep probability in [0, 1]) of one return at range ``dist`` (m).
+
+    The attenuation exp(−2a·d) is evaluated once in float32 (relative error ~1e-7), shared by the
+    physical intensity and the physical SNR: a scalar float64 exp costs twice as much here."""
+    a = params[0]
+    rho = min(max(reflectivity, 0.0), 1.0)
+    d = max(dist, 1e-6)
+    if i_code == INTENSITY_CARLA:
+        inten = float(math.exp(np.float32(-a * dist)))
+        if d_code != DROP_PHYSICAL:
+            power = 0.0  # not needed
+        else:
+            power = rho * abs(cos_incidence) * float(math.exp(np.float32(-2.0 * a * d)))
+    else:
+        power = rho * abs(cos_incidence) * float(math.exp(np.float32(-2.0 * a * d)))
+        inten = power if dist >= 1e-6 else rho * abs(cos_incidence) * math.exp(-2.0 * a * dist)
+    inten = min(max(inten, 0.0), 1.0)
+    if d_code == DROP_NONE:
+        return inten, 1.0
+    base = params[2]
+    if d_code == DROP_CARLA:
+        if inten < params[5]:
+            return inten, base * min(max(params[3] * inten + params[4], 0.0), 1.0)
+        return inten, base
+    if not power > 0.0:  # SNR = power / d² is 0
+        return inten, 0.0
+    noise_floor = params[6] * d * d  # threshold / SNR = threshold · d² / power
+    if params[7] == 1.0:
+        return inten, base * power / (power + noise_floor)
+    # (threshold / SNR)^(1/softness) may overflow to inf: a sure drop, as it should be
+    return inten, base / (1.0 + (noise_floor / power) ** params[7])
 
 
 def draw_noise(n: int, std: float, rng: np.random.Generator) -> np.ndarray | None:
@@ -46,87 +127,42 @@ def draw_uniform(n: int, drop: Drop, rng: np.random.Generator) -> np.ndarray | N
     return rng.random(n, dtype=np.float32)
 
 
-def _return_power(
-    dist: np.ndarray, cos_incidence: np.ndarray, reflectivity: np.ndarray, attenuation: float
-) -> np.ndarray:
-    """ρ·|cos θ|·exp(−2a·d): the share of the emitted power a surface returns (in [0, 1] up to rounding)."""
-    return np.clip(reflectivity, 0.0, 1.0) * np.abs(cos_incidence) * np.exp(-2.0 * attenuation * dist)
+@numba.njit(**_JIT)
+def _intensity_and_keep_arrays(
+    i_code: int, d_code: int, params: np.ndarray, dist: np.ndarray, cos_inc: np.ndarray, refl: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    n = dist.shape[0]
+    inten, keep = np.empty(n), np.empty(n)
+    for i in range(n):
+        inten[i], keep[i] = intensity_and_keep_one(i_code, d_code, params, dist[i], cos_inc[i], refl[i])
+    return inten, keep
+
+
+def intensity_and_keep(
+    model: Intensity, drop: Drop, dist: np.ndarray, cos_incidence: np.ndarray, reflectivity: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """(unit intensity in [0, 1], keep probability in [0, 1]) float64 arrays of returns at ranges
+    ``dist`` (m), incidence cosines and reflectivities (arrays of one shape)."""
+    m = realism_model(model, drop)
+    arrays = (np.asarray(x, dtype=np.float64) for x in (dist, cos_incidence, reflectivity))
+    d, c, r = np.broadcast_arrays(*arrays)
+    shape = d.shape
+    inten, keep = _intensity_and_keep_arrays(
+        m.intensity_code, m.drop_code, m.params, d.ravel(), c.ravel(), r.ravel()
+    )
+    return inten.reshape(shape), keep.reshape(shape)
 
 
 def unit_intensity(
     model: Intensity, dist: np.ndarray, cos_incidence: np.ndarray, reflectivity: np.ndarray
 ) -> np.ndarray:
     """Return intensity in [0, 1] (multiply by ``model.scale`` for the stored value)."""
-    a = model.atmosphere_attenuation
-    if model.model == "carla":
-        out = np.exp(-a * dist)
-    else:
-        out = _return_power(dist, cos_incidence, reflectivity, a)
-    return np.clip(out, 0.0, 1.0)
-
-
-def snr(
-    dist: np.ndarray, cos_incidence: np.ndarray, reflectivity: np.ndarray, attenuation: float
-) -> np.ndarray:
-    """Relative received power ρ·|cos θ|·exp(−2a·d)/d² of the physical drop model."""
-    return _power_and_snr(dist, cos_incidence, reflectivity, attenuation)[1]
-
-
-def _power_and_snr(
-    dist: np.ndarray, cos_incidence: np.ndarray, reflectivity: np.ndarray, attenuation: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """(return power, SNR) at range max(dist, 1 µm): the SNR is the power over d²."""
-    d = np.maximum(dist, 1e-6)
-    power = _return_power(d, cos_incidence, reflectivity, attenuation)
-    return power, power / (d * d)
-
-
-def _physical_keep(drop: Drop, snr_value: np.ndarray) -> np.ndarray:
-    """(1 − general_rate)·σ((ln SNR − ln threshold) / softness), as 1 / (1 + (threshold / SNR)^(1/softness))
-    (the same function without a log and an exp when softness is 1); SNR 0 gives 0."""
-    snr_value = np.asarray(snr_value)
-    ratio = np.divide(
-        drop.snr_threshold,
-        snr_value,
-        out=np.full(snr_value.shape, np.inf, snr_value.dtype),
-        where=snr_value > 0,
-    )
-    with np.errstate(over="ignore"):  # a ratio overflowing to inf is a sure drop (p = 0), as it should be
-        if drop.softness != 1.0:
-            ratio = ratio ** (1.0 / drop.softness)
-        return (1.0 - drop.general_rate) / (1.0 + ratio)
+    return intensity_and_keep(model, Drop(), dist, cos_incidence, reflectivity)[0]
 
 
 def keep_probability(
-    drop: Drop,
-    intensity: np.ndarray,
-    dist: np.ndarray,
-    cos_incidence: np.ndarray,
-    reflectivity: np.ndarray,
-    attenuation: float,
-) -> np.ndarray:
-    """Probability in [0, 1] that each return survives the drop model (1 everywhere for ``none``)."""
-    if drop.model == "none":
-        return np.ones(np.shape(dist))
-    base = 1.0 - drop.general_rate
-    if drop.model == "carla":
-        alpha = drop.zero_intensity / drop.intensity_limit if drop.intensity_limit > 0 else 0.0
-        beta = 1.0 - drop.zero_intensity
-        p = np.where(intensity < drop.intensity_limit, np.clip(alpha * intensity + beta, 0.0, 1.0), 1.0)
-        return base * p
-    return _physical_keep(drop, snr(dist, cos_incidence, reflectivity, attenuation))
-
-
-def intensity_and_keep(
     model: Intensity, drop: Drop, dist: np.ndarray, cos_incidence: np.ndarray, reflectivity: np.ndarray
-) -> tuple[np.ndarray, np.ndarray | None]:
-    """(:func:`unit_intensity`, :func:`keep_probability` or None for ``drop: none``) of returns at ranges
-    ``dist`` > 0, sharing the return power when both models are physical (one exp instead of two)."""
-    if model.model != "physical" or drop.model != "physical":
-        inten = unit_intensity(model, dist, cos_incidence, reflectivity)
-        if drop.model == "none":
-            return inten, None
-        keep = keep_probability(drop, inten, dist, cos_incidence, reflectivity, model.atmosphere_attenuation)
-        return inten, keep
-    power, snr_value = _power_and_snr(dist, cos_incidence, reflectivity, model.atmosphere_attenuation)
-    return np.clip(power, 0.0, 1.0), _physical_keep(drop, snr_value)
+) -> np.ndarray:
+    """Probability in [0, 1] that each return survives the drop model (1 everywhere for ``none``);
+    ``carla`` drop reads the intensity of ``model``, ``physical`` drop its attenuation."""
+    return intensity_and_keep(model, drop, dist, cos_incidence, reflectivity)[1]

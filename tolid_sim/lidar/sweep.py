@@ -38,7 +38,7 @@ import numpy as np
 from .. import geometry
 from ..scene.core import CompiledScene
 from ..spec import LidarSpec
-from . import realism
+from . import kernels, realism
 from .backends import cached_backend
 from .errors import LidarError
 from .pattern import BeamPattern, pattern_of
@@ -151,7 +151,7 @@ def simulate_sweep(
     mid = (np.searchsorted(col_slice, s_ids) + np.searchsorted(col_slice, s_ids, "right") - 1) // 2
 
     dirs_s = spec.directions  # (C, M, 3) sensor frame
-    dirs_w = np.matmul(dirs_s, T_ws[:, :3, :3].transpose(0, 2, 1).astype(np.float32))
+    dirs_w = kernels.world_directions(dirs_s, T_ws)
     az_off, el = spec.ray_angles
     std = lidar.noise.range_std_m
     rays = SweepRays(
@@ -171,7 +171,21 @@ def simulate_sweep(
     # Random draws cover the full (C, J) grid, so they depend neither on which rays hit nor on threads.
     noise = realism.draw_noise(C * J, std, rng)
     uniform = realism.draw_uniform(C * J, lidar.drop, rng)
-    ctx = _Context(compiled, lidar, spec, pattern, T_end, noise, uniform)
+    compensated = (not lidar.rolling) or lidar.motion_compensate
+    if lidar.rolling and compensated:  # column frame -> frame at t_end
+        A = (geometry.invert_transform(T_end) @ T_ws)[:, :3, :]
+    else:  # raw, or every column fired from the pose at t_end
+        A = np.eye(4)[None, :3, :]
+    ctx = _Context(
+        compiled,
+        lidar,
+        spec,
+        pattern,
+        realism.realism_model(lidar.intensity, lidar.drop),
+        np.ascontiguousarray(A),
+        np.empty(0, np.float32) if noise is None else noise,
+        np.empty(0, np.float32) if uniform is None else uniform,
+    )
     bounds = _chunks(C, caster.threads)
     if len(bounds) == 2:
         parts = [_returns(ctx, caster, rays)]
@@ -196,7 +210,6 @@ def simulate_sweep(
     join = (lambda xs: xs[0]) if len(parts) == 1 else np.concatenate
     out = {f: join([p[f] for p in parts]) for f in parts[0] if not f.startswith("n_")}
     counts = {f: sum(int(p[f]) for p in parts) for f in parts[0] if f.startswith("n_")}
-    compensated = (not lidar.rolling) or lidar.motion_compensate
     sweep = LidarSweep(
         **out,
         t_start=t_start,
@@ -245,103 +258,56 @@ class _Context:
     lidar: LidarSpec
     spec: _Spec
     pattern: BeamPattern
-    T_end: np.ndarray
-    noise: np.ndarray | None
-    uniform: np.ndarray | None
+    realism: realism.RealismModel
+    A_out_from_sensor: np.ndarray  # (C or 1, 3, 4): column's sensor frame -> the points' frame
+    noise: np.ndarray  # (C·J,) float32 range noise (m), or (0,): no noise
+    drop_uniforms: np.ndarray  # (C·J,) float32, or (0,): no drop
 
 
 def _returns(ctx: _Context, caster: RayCaster, rays: SweepRays) -> dict[str, np.ndarray | int]:
     """Cast the columns of ``rays`` and turn their hits into returns (the arrays of
-    :class:`LidarSweep` for these columns, plus its counters)."""
+    :class:`LidarSweep` for these columns, plus its counters), in one compiled pass."""
     lidar, pattern, compiled = ctx.lidar, ctx.pattern, ctx.compiled
     hits = caster.cast_sweep(rays)
     k0, k1 = rays.columns
-    C, J, n_sub = k1 - k0, pattern.n_channels, pattern.n_subrays
-    T_ws, dirs_w = rays.T_world_from_sensor, rays.dirs_world
-
-    # Divergence: the nearest sub-ray wins (the ego counts as a surface).
-    if n_sub > 1:
-        nearest = np.minimum(hits.dist, hits.ego_dist).reshape(C, J, n_sub)
-        win = np.arange(C * J) * n_sub + np.argmin(nearest, axis=2).reshape(-1)
-        d, e, geom = hits.dist.reshape(-1)[win], hits.ego_dist.reshape(-1)[win], hits.geom.reshape(-1)[win]
-    else:
-        win = None
-        d, e, geom = hits.dist.reshape(-1), hits.ego_dist.reshape(-1), hits.geom.reshape(-1)
-    blocked = (e < np.inf) & (e <= d)
-    hit = (geom >= 0) & ~blocked
-
-    hit_idx = np.flatnonzero(hit)  # everything below works on the N_hit returns only
-    w_hit = hit_idx if win is None else win[hit_idx]
-    measured = d[hit_idx].astype(np.float32, copy=False)  # a fresh array: safe to add to
-    if ctx.noise is not None:
-        measured += ctx.noise[k0 * J : k1 * J][hit_idx]
-    lo, hi = lidar.range_m.min, lidar.range_m.max
-    in_range = (measured >= lo) & (measured <= hi) & (measured > 0)
-    g_hit = geom[hit_idx]
-    refl = compiled.geom_reflectivity[g_hit]
-    n = np.take(hits.normal.reshape(-1, 3), w_hit, axis=0)  # np.take: fast row gathers
-    v = np.take(dirs_w.reshape(-1, 3), w_hit, axis=0)
-    nx, ny, nz = n[:, 0], n[:, 1], n[:, 2]
-    cos_inc = np.abs(nx * v[:, 0] + ny * v[:, 1] + nz * v[:, 2]) / np.maximum(
-        np.sqrt(nx * nx + ny * ny + nz * nz), np.float32(1e-30)
+    n_sub = pattern.n_subrays
+    centre = rays.dirs_sensor if n_sub == 1 else ctx.spec.centre_directions[k0:k1]
+    A = ctx.A_out_from_sensor if ctx.A_out_from_sensor.shape[0] == 1 else ctx.A_out_from_sensor[k0:k1]
+    out = kernels.sweep_returns(
+        np.ascontiguousarray(hits.dist).reshape(-1),
+        np.ascontiguousarray(hits.ego_dist, dtype=np.float32).reshape(-1),
+        np.ascontiguousarray(hits.geom, dtype=np.int32).reshape(-1),
+        np.ascontiguousarray(hits.normal, dtype=np.float32).reshape(-1, 3),
+        rays.dirs_world.reshape(-1, 3),
+        pattern.n_channels,
+        n_sub,
+        k0 * pattern.n_channels,
+        ctx.noise,
+        ctx.drop_uniforms,
+        float(lidar.range_m.min),
+        float(lidar.range_m.max),
+        compiled.geom_reflectivity,
+        compiled.geom_class,
+        compiled.geom_instance,
+        ctx.realism.intensity_code,
+        ctx.realism.drop_code,
+        ctx.realism.params,
+        A,
+        np.ascontiguousarray(centre, dtype=np.float32),
+        pattern.column_time[k0:k1],
+        pattern.time_offset,
+        bool(lidar.rolling),
+        float(pattern.period),
     )
-    inten, p_keep = realism.intensity_and_keep(lidar.intensity, lidar.drop, measured, cos_inc, refl)
-    valid_n = int(np.count_nonzero(in_range))
-    if ctx.uniform is not None and p_keep is not None:
-        in_range &= ctx.uniform[k0 * J : k1 * J][hit_idx] < p_keep
-    final = np.flatnonzero(in_range)
-    idx = hit_idx[final]
-    k = idx // J
-    j = idx - k * J
-    r = measured[final]
+    *arrays, counts = out
+    result: dict[str, np.ndarray | int] = dict(zip(_FIELDS, arrays, strict=True))
+    result["column"] += np.uint32(k0)  # chunk-local to sweep columns
+    result.update(zip(_COUNTERS, (int(c) for c in counts), strict=True))
+    return result
 
-    # Points along the nominal beam centres, then into the frame at t_end if asked.
-    T_end = ctx.T_end
-    compensated = (not lidar.rolling) or lidar.motion_compensate
-    if n_sub == 1 and lidar.rolling and compensated:
-        # p_end = R_end^T (r · d_world + o_column - o_end): rows of the world directions gathered above.
-        v_fin = np.take(v, final, axis=0).T
-        shift = (T_ws[:, :3, 3] - T_end[:3, 3]).astype(np.float32)
-        s_fin = np.take(shift, k, axis=0).T
-        # w = v_fin * r + shift, one contiguous component at a time (the same arithmetic, faster).
-        x, y, z = (v_fin[c] * r + s_fin[c] for c in range(3))
-        # The 3x3 product column by column: a BLAS call here would spin up OpenBLAS threads.
-        R = T_end[:3, :3].astype(np.float32)
-        pts = np.empty((x.shape[0], 3), np.float32)
-        for c in range(3):
-            pts[:, c] = x * R[0, c] + y * R[1, c] + z * R[2, c]
-    elif lidar.rolling and compensated:  # sub-rays: the beam centres, column by column
-        centre = ctx.spec.centre_directions[k0:k1]
-        T_rel = (geometry.invert_transform(T_end) @ T_ws).astype(np.float32)  # column -> end frame
-        r_grid = np.zeros(C * J, np.float32)
-        r_grid[idx] = r
-        grid = np.matmul(centre * r_grid.reshape(C, J, 1), T_rel[:, :3, :3].transpose(0, 2, 1))
-        grid += T_rel[:, None, :3, 3]
-        pts = np.take(grid.reshape(-1, 3), idx, axis=0)
-    else:
-        centre = rays.dirs_sensor if n_sub == 1 else ctx.spec.centre_directions[k0:k1]
-        pts = np.take(centre.reshape(-1, 3), idx, axis=0) * r[:, None]
-    k_global = k + k0
-    if lidar.rolling:
-        times = pattern.column_time[k_global] + pattern.time_offset[j]
-    else:
-        times = np.full(idx.shape[0], pattern.period)
-    gi = g_hit[final]
-    return {
-        "points": np.ascontiguousarray(pts, dtype=np.float32),
-        "intensity": (inten[final] * np.float32(lidar.intensity.scale)).astype(np.float32, copy=False),
-        "ring": j.astype(np.uint16),
-        "column": k_global.astype(np.uint32),
-        "time": times.astype(np.float64, copy=False),
-        "sim_class": compiled.geom_class[gi].astype(np.int16, copy=False),
-        "instance": compiled.geom_instance[gi].astype(np.int32, copy=False),
-        "geom": gi.astype(np.int32, copy=False),
-        "range_m": r.astype(np.float32, copy=False),
-        "n_hits": int(hit_idx.shape[0]),
-        "n_ego": int(np.count_nonzero(blocked)),
-        "n_out_of_range": int(hit_idx.shape[0]) - valid_n,
-        "n_dropped": valid_n - int(final.shape[0]),
-    }
+
+_FIELDS = ("points", "intensity", "ring", "column", "time", "sim_class", "instance", "geom", "range_m")
+_COUNTERS = ("n_hits", "n_ego", "n_out_of_range", "n_dropped")
 
 
 @dataclass(frozen=True)

@@ -151,9 +151,46 @@ def test_physical_keep_probability_is_the_logistic_of_the_log_snr_ratio(softness
     refl = np.full(200, 0.4, np.float32)
     snr = 0.4 * cos.astype(np.float64) * np.exp(-2 * 0.004 * d.astype(np.float64)) / d.astype(np.float64) ** 2
     expected = 0.98 / (1 + np.exp(-(np.log(snr) - np.log(1e-5)) / softness))
-    got = realism.keep_probability(drop, None, d, cos, refl, 0.004)
+    got = realism.keep_probability(model, drop, d, cos, refl)
     np.testing.assert_allclose(got, expected, rtol=1e-5, atol=1e-7)
-    inten, keep = realism.intensity_and_keep(model, drop, d, cos, refl)  # the fused pass agrees
+    inten, keep = realism.intensity_and_keep(model, drop, d, cos, refl)  # one pass gives both
     np.testing.assert_allclose(keep, expected, rtol=1e-5, atol=1e-7)
     np.testing.assert_allclose(inten, realism.unit_intensity(model, d, cos, refl), rtol=1e-6)
-    assert np.all(realism.keep_probability(drop, None, d, cos * 0, refl, 0.004) == 0)  # no power: dropped
+    np.testing.assert_allclose(inten, 0.4 * cos * np.exp(-2 * 0.004 * d.astype(np.float64)), rtol=1e-6)
+    assert np.all(realism.keep_probability(model, drop, d, cos * 0, refl) == 0)  # no power: dropped
+
+
+def test_carla_keep_probability_reads_the_sweep_intensity() -> None:
+    from tolid_sim.lidar import realism
+    from tolid_sim.spec import Drop, Intensity
+
+    drop = Drop(model="carla", general_rate=0.1, intensity_limit=0.8, zero_intensity=0.4)
+    d = np.array([1.0, 50.0, 100.0, 400.0])
+    cos, refl = np.full(4, 0.5), np.full(4, 0.9)
+    for model in (Intensity(model="carla", atmosphere_attenuation=0.004), Intensity(model="physical")):
+        inten = realism.unit_intensity(model, d, cos, refl)
+        expected = 0.9 * np.where(inten < 0.8, 0.4 / 0.8 * inten + 0.6, 1.0)
+        np.testing.assert_allclose(realism.keep_probability(model, drop, d, cos, refl), expected, rtol=1e-6)
+    np.testing.assert_allclose(
+        realism.unit_intensity(Intensity(model="carla", atmosphere_attenuation=0.004), d, cos, refl),
+        np.exp(-0.004 * d),
+        rtol=1e-6,
+    )
+
+
+def test_range_noise_is_gaussian_and_seeded() -> None:
+    from scipy import stats
+
+    from tolid_sim.lidar import realism
+
+    std, n = 0.03, 200_001  # odd: the last ray uses half of a Box-Muller pair
+    x32 = realism.draw_noise(n, std, np.random.default_rng(5))
+    assert x32 is not None and x32.dtype == np.float32 and x32.shape == (n,)
+    x = x32.astype(np.float64)
+    assert abs(x.mean()) < 4 * std / math.sqrt(n)
+    assert abs(x.std() / std - 1) < 4 / math.sqrt(2 * n)
+    assert stats.kstest(x / std, "norm").pvalue > 1e-3
+    half = (n + 1) // 2  # cosine and sine halves of the Box-Muller pairs are uncorrelated
+    assert abs(np.corrcoef(x[: n - half], x[half:])[0, 1]) < 4 / math.sqrt(n / 2)
+    np.testing.assert_array_equal(x32, realism.draw_noise(n, std, np.random.default_rng(5)))
+    assert realism.draw_noise(10, 0.0, np.random.default_rng(5)) is None
