@@ -36,7 +36,6 @@ except ImportError:  # pragma: no cover - exercised only where embreex is missin
     HAVE_EMBREE = False
 
 _EGO_CACHE = 8
-_TOL = 1e-6  # rad, slack of the angular culling tests
 _MIN_CHUNK = 4096  # rays per thread below which one thread traces alone
 _FAR = np.float32(1e30)
 
@@ -124,36 +123,6 @@ def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2]
 
 
-def _rows_times(R: np.ndarray, v: np.ndarray, transpose: bool = False) -> np.ndarray:
-    """(n, 3) rows ``R[i][:, :3] @ v[i]`` (or ``R[i][:, :3].T @ v[i]``) for ``R (n, 3, >=3)``, ``v (n, 3)``.
-
-    Summed as (x·a + y·b) + z·c per output component, one contiguous-output 1-D pass per component:
-    the same arithmetic as broadcasting over (n, 3) slices, several times faster for small inner sizes.
-    """
-    out = np.empty((v.shape[0], 3), np.result_type(R.dtype, v.dtype))
-    x, y, z = v[:, 0], v[:, 1], v[:, 2]
-    for c in range(3):
-        if transpose:
-            np.add(R[:, 0, c] * x + R[:, 1, c] * y, R[:, 2, c] * z, out=out[:, c])
-        else:
-            np.add(R[:, c, 0] * x + R[:, c, 1] * y, R[:, c, 2] * z, out=out[:, c])
-    return out
-
-
-def _wrap(a: np.ndarray) -> np.ndarray:
-    return (a + math.pi) % (2 * math.pi) - math.pi
-
-
-def _norm(v: np.ndarray) -> np.ndarray:
-    return np.sqrt(_dot(v, v))
-
-
-def _rotation_angle(Ra: np.ndarray, Rb: np.ndarray) -> np.ndarray:
-    """(...) angle (rad) of the rotation between (..., 3, 3) rotations ``Ra`` and ``Rb``."""
-    tr = np.einsum("...ij,...ij->...", Ra, Rb)
-    return np.arccos(np.clip((tr - 1.0) / 2.0, -1.0, 1.0))
-
-
 def _knots(rays: SweepRays):  # type: ignore[no-untyped-def]
     """Where moving bodies are posed, for the columns of ``rays``: returns (first, last) column of each
     culling block (local to the chunk), the knot indices (ka, kb) bounding each block, each column's
@@ -200,47 +169,6 @@ def _knots(rays: SweepRays):  # type: ignore[no-untyped-def]
     w = np.divide(t_col[cols] - ta, span, out=np.zeros(cols.shape[0]), where=span > 0)
     nb = b1 - b0
     return first, last, np.arange(nb), np.arange(1, nb + 1), col_block, w, times
-
-
-def _cone_test(
-    p: np.ndarray,
-    radius: np.ndarray,
-    az_mid: np.ndarray | float,
-    az_half: np.ndarray | float,
-    turn: np.ndarray | float,
-    rays: SweepRays,
-    details: bool = False,
-):  # type: ignore[no-untyped-def]
-    """Whether a sphere (centre ``p (..., 3)`` in the sensor frame, ``radius (...)``) may meet rays of
-    azimuth ``az_mid ± az_half`` (plus the rays' offsets) and any of the rays' elevations, the sphere's
-    angular radius grown by ``turn`` (sensor rotation not accounted for). With ``details``, also
-    returns (elevation, azimuth, angular radius, azimuth half-width, inside) of each sphere."""
-    rng = _norm(p)
-    inside = rng <= radius
-    safe = np.maximum(rng, 1e-9)
-    beta = np.arcsin(np.clip(radius / safe, 0.0, 1.0)) + turn
-    elev = np.arcsin(np.clip(p[..., 2] / safe, -1.0, 1.0))
-    alpha = np.arctan2(p[..., 1], p[..., 0])
-    pole = np.abs(elev) + beta >= math.pi / 2 - 1e-9
-    half_w = np.where(
-        pole,
-        math.pi,
-        np.arcsin(np.clip(np.sin(np.minimum(beta, math.pi / 2)) / np.maximum(np.cos(elev), 1e-9), 0, 1)),
-    )
-    off, el = rays.ray_azimuth_offset, rays.ray_elevation
-    off_mid, off_half = 0.5 * (off.max() + off.min()), 0.5 * (off.max() - off.min())
-    d_az = _wrap(az_mid + off_mid - alpha)
-    cand = (rng - radius < rays.max_range) & (
-        inside
-        | (
-            (np.abs(d_az) <= half_w + az_half + off_half + _TOL)
-            & (el.max() >= elev - beta - _TOL)
-            & (el.min() <= elev + beta + _TOL)
-        )
-    )
-    if details:
-        return cand, (elev, alpha, beta, half_w, inside)
-    return cand
 
 
 class EmbreeBackend:
@@ -396,94 +324,28 @@ class EmbreeBackend:
         elevation window, then the exact ray-sphere test. Surviving rays are clipped to the sphere
         and traced together in the movers' scene.
         """
-        M = rays.rays_per_column
-        T_s = rays.T_world_from_sensor
-        o_s, R_s = T_s[:, :3, 3], T_s[:, :3, :3]
-        first, last, ka, kb, col_block, w, times = _knots(rays)
+        first, last, ka, kb, _, w, times = _knots(rays)
         P = rays.poser.pose_interp(self._group_mocap, times)  # (K, G, 3, 4)
-        centres = np.matmul(P[..., :3], self._group_centre[None, :, :, None])[..., 0] + P[..., 3]  # (K, G, 3)
-        # (1) blocks.
-        cA, cB = centres[ka], centres[kb]
-        cm = 0.5 * (cA + cB)
-        grow = 0.5 * _norm(cB - cA) + 1e-4
-        mc = (first + last) // 2
-        s_grow = np.maximum.reduceat(_norm(o_s - o_s[mc][col_block]), first)
-        turn = np.maximum.reduceat(_rotation_angle(R_s[mc][col_block], R_s), first)
-        p = np.matmul(cm - o_s[mc][:, None, :], R_s[mc])  # (nb, G, 3) in the middle column's frame
-        az0, az1 = rays.column_azimuth[first], rays.column_azimuth[last]
-        radius = self._group_radius[None, :] + grow + s_grow[:, None]
-        cand = _cone_test(
-            p, radius, 0.5 * (az0 + az1)[:, None], 0.5 * np.abs(az0 - az1)[:, None], turn[:, None], rays
-        )
-        gb, bb = np.nonzero(cand.T)
-        if gb.size == 0:
-            return
-        # (2) columns of the surviving blocks.
-        width = int((last - first).max()) + 1  # BLOCK, or the longest time slice
-        k_idx = (first[bb][:, None] + np.arange(width)[None, :]).ravel()
-        g_idx = np.repeat(gb, width)
-        inb = k_idx <= np.repeat(last[bb], width)
-        if not inb.all():
-            k_idx, g_idx = k_idx[inb], g_idx[inb]
-        wk = w[k_idx][:, None, None]
-        G = P.shape[1]
-        flat = P.reshape(-1, 3, 4)
-        Pa = np.take(flat, ka[col_block[k_idx]] * G + g_idx, axis=0)
-        Pb = np.take(flat, kb[col_block[k_idx]] * G + g_idx, axis=0)
-        Pk = Pa + wk * (Pb - Pa)  # (n, 3, 4) body pose at the column's time
-        cl = np.take(self._group_centre, g_idx, axis=0)
-        c_w = _rows_times(Pk, cl) + Pk[:, :, 3]  # Pk[:, :, :3] @ cl + t
-        rel = c_w - np.take(o_s, k_idx, axis=0)
-        Rk = np.take(R_s, k_idx, axis=0)
-        p = _rows_times(Rk, rel, transpose=True)  # R^T rel
-        r = self._group_radius[g_idx]
-        keep, (elev, alpha, beta, half_w, inside) = _cone_test(
-            p, r, rays.column_azimuth[k_idx], 0.0, 0.0, rays, details=True
-        )
-        sel = np.flatnonzero(keep)
-        if sel.size == 0:
-            return
-        g_idx, k_idx, Pk = g_idx[sel], k_idx[sel], Pk[sel]
-        elev, alpha, beta, half_w, inside = elev[sel], alpha[sel], beta[sel], half_w[sel], inside[sel]
-        # A ray whose static hit is nearer than the sphere's nearest point cannot keep a body hit (its
-        # clipped length below would be <= 0): per (column, body), the static distance under which
-        # rays are dropped before any body-frame maths, with a wide margin over rounding errors.
-        near = _norm(np.take(p, sel, axis=0)) - r[sel]
-        near = near - (1e-3 + 1e-4 * np.abs(near))
-        # (3) rays of those columns inside the elevation window (contiguous in sorted elevation),
-        # brought into the body frame and clipped to the sphere in one compiled pass.
+        T_s = np.ascontiguousarray(rays.T_world_from_sensor)
         el = rays.ray_elevation
         order = np.argsort(el, kind="stable")
-        el_sorted = el[order]
-        lo = np.where(inside, 0, np.searchsorted(el_sorted, elev - beta - _TOL, "left"))
-        hi = np.where(inside, M, np.searchsorted(el_sorted, elev + beta + _TOL, "right"))
         off = rays.ray_azimuth_offset
-        P_sel = np.ascontiguousarray(Pk)
+        k_idx, g_idx, P_pair, near, inside, alpha, half_w, lo, hi = kernels.mover_pairs(
+            P, ka, kb, first, last, w, T_s, rays.column_azimuth, off, el[order], float(rays.max_range),
+            self._group_centre, self._group_radius,
+        )  # fmt: skip
+        if k_idx.size == 0:
+            return
         org, d_l, limit, ray, pair, t0 = kernels.mover_rays(
-            lo,
-            hi,
-            order,
-            k_idx,
-            np.ascontiguousarray(g_idx),
-            P_sel,
-            near,
-            inside,
-            alpha,
-            half_w,
-            rays.column_azimuth,
-            off,
+            lo, hi, order, k_idx, g_idx, P_pair, near, inside, alpha, half_w, rays.column_azimuth, off,
             bool(off.max() - off.min() > 0),  # rays of a column differ in azimuth: per-ray window
-            dist,
-            rays.dirs_world.reshape(-1, 3),
-            np.ascontiguousarray(o_s),
-            self._group_centre,
-            self._group_radius,
-            self._cell,
-        )
+            dist, rays.dirs_world.reshape(-1, 3), np.ascontiguousarray(T_s[:, :3, 3]),
+            self._group_centre, self._group_radius, self._cell,
+        )  # fmt: skip
         if ray.size == 0:
             return
         d_h, g_h, n_h = self._mover_scene.trace(org, d_l, limit, pool)
-        kernels.merge_mover_hits(dist, geom, ng, ray, pair, t0, d_h, g_h, n_h, P_sel)
+        kernels.merge_mover_hits(dist, geom, ng, ray, pair, t0, d_h, g_h, n_h, P_pair)
 
     def ego_distances(self, rays: SweepRays) -> np.ndarray:
         """(C, M) distance from the sensor to the ego body along each ray (inf if never), cached."""

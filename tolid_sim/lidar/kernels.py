@@ -16,7 +16,7 @@ import numpy as np
 from .realism import intensity_and_keep_one
 
 _JIT = {"cache": True, "nogil": True, "error_model": "numpy"}
-_TOL = 1e-6  # rad, slack of the angular culling tests (as in the embree backend)
+_TOL = 1e-6  # rad, slack of the angular culling tests
 
 
 @numba.njit(**_JIT)
@@ -43,7 +43,6 @@ def sweep_returns(
     dirs_world: np.ndarray,
     n_channels: int,
     n_sub: int,
-    first_beam: int,
     noise: np.ndarray,
     drop_uniforms: np.ndarray,
     range_min: float,
@@ -54,7 +53,9 @@ def sweep_returns(
     i_code: int,
     d_code: int,
     realism_params: np.ndarray,
-    A_out_from_sensor: np.ndarray,
+    T_world_from_sensor: np.ndarray,
+    T_end_from_world: np.ndarray,
+    compensate: bool,
     centre_dirs: np.ndarray,
     column_time: np.ndarray,
     time_offset: np.ndarray,
@@ -65,14 +66,14 @@ def sweep_returns(
 
     Per-ray inputs, flat over (C, J, S): ``dist``/``ego_dist`` float (inf: no hit), ``geom`` int
     (-1: miss), ``normal (·, 3)`` not unit, ``dirs_world (·, 3)``. Per beam, the sub-ray nearest to a
-    surface wins (the ego counts as one); a beam whose winner is the ego returns nothing. Random draws
-    are indexed by the global beam ``first_beam + b``: ``noise`` (m; empty: no noise) and
-    ``drop_uniforms`` (empty: no drop). A point is ``A[k] @ (r · centre_dirs[k, j]) + t`` with
-    ``A_out_from_sensor (C or 1, 3, 4)``; its time is ``column_time[k] + time_offset[j]`` when
-    ``rolling`` (``column_time`` of the chunk's columns), else ``period``.
+    surface wins (the ego counts as one); a beam whose winner is the ego returns nothing. Per beam
+    (C · J): ``noise`` (m; empty: no noise) and ``drop_uniforms`` (empty: no drop). A point is
+    r · ``centre_dirs[k, j]`` in column k's sensor frame, brought into the frame at t_end when
+    ``compensate`` (by ``T_end_from_world @ T_world_from_sensor[k]``). Its time is ``column_time[k] +
+    time_offset[j]`` when ``rolling``, else ``period``. Per-column inputs are the chunk's columns.
 
     Returns (points (N, 3) f32, intensity (N,) f32 scaled, ring u16, column u32 (chunk-local), time f64,
-    sim_class i16, instance i32, geom i32, range_m f32, n_hits, n_ego, n_out_of_range, n_dropped).
+    sim_class i16, instance i32, geom i32, range_m f32, (n_hits, n_ego, n_out_of_range, n_dropped)).
     """
     J, S = n_channels, n_sub
     n_beams = dist.shape[0] // S
@@ -101,7 +102,7 @@ def sweep_returns(
         n_hits += 1
         r = np.float32(d)
         if use_noise:
-            r = np.float32(r + noise[first_beam + b])
+            r = np.float32(r + noise[b])
         if not (r >= range_min and r <= range_max and r > 0):
             continue
         n_valid += 1
@@ -111,7 +112,7 @@ def sweep_returns(
         i_unit, p_keep = intensity_and_keep_one(
             i_code, d_code, realism_params, float(r), cos_inc, geom_reflectivity[g]
         )
-        if use_drop and not drop_uniforms[first_beam + b] < p_keep:
+        if use_drop and not drop_uniforms[b] < p_keep:
             continue
         keep_beam[b] = True
         winner[b], measured[b], inten[b] = w, r, np.float32(i_unit * scale)
@@ -126,10 +127,14 @@ def sweep_returns(
     instance = np.empty(n_final, np.int32)
     geom_out = np.empty(n_final, np.int32)
     range_m = np.empty(n_final, np.float32)
-    one_transform = A_out_from_sensor.shape[0] == 1
+    A = np.eye(4)  # column's sensor frame -> the points' frame
     i = 0
     for k in range(n_beams // J):
-        A = A_out_from_sensor[0 if one_transform else k]
+        if compensate:
+            E, T = T_end_from_world, T_world_from_sensor[k]
+            for a in range(3):
+                for c in range(4):
+                    A[a, c] = E[a, 0] * T[0, c] + E[a, 1] * T[1, c] + E[a, 2] * T[2, c] + E[a, 3] * T[3, c]
         for j in range(J):
             b = k * J + j
             if not keep_beam[b]:
@@ -263,3 +268,159 @@ def merge_mover_hits(
         x, y, z = float(n_hit[i, 0]), float(n_hit[i, 1]), float(n_hit[i, 2])
         for c in range(3):
             normal[r, c] = P[c, 0] * x + P[c, 1] * y + P[c, 2] * z
+
+
+@numba.njit(**_JIT)
+def _cone(
+    px: float,
+    py: float,
+    pz: float,
+    radius: float,
+    az_mid: float,
+    az_half: float,
+    turn: float,
+    off_mid: float,
+    off_half: float,
+    el_min: float,
+    el_max: float,
+    max_range: float,
+) -> tuple[bool, float, float, float, float, bool]:
+    """Whether a sphere (centre ``p`` in the sensor frame, ``radius``) may meet rays of azimuth
+    ``az_mid ± az_half`` (plus ray offsets ``off_mid ± off_half``) and elevations in [el_min, el_max],
+    its angular radius grown by ``turn``; also (elevation, azimuth, angular radius, azimuth
+    half-width, inside) of the sphere."""
+    rng = math.sqrt(px * px + py * py + pz * pz)
+    inside = rng <= radius
+    safe = max(rng, 1e-9)
+    beta = math.asin(min(max(radius / safe, 0.0), 1.0)) + turn
+    elev = math.asin(min(max(pz / safe, -1.0), 1.0))
+    alpha = math.atan2(py, px)
+    if abs(elev) + beta >= math.pi / 2 - 1e-9:  # the sphere covers a pole: every azimuth
+        half_w = math.pi
+    else:
+        half_w = math.asin(min(max(math.sin(beta) / max(math.cos(elev), 1e-9), 0.0), 1.0))
+    d_az = (az_mid + off_mid - alpha + math.pi) % (2 * math.pi) - math.pi
+    cand = rng - radius < max_range and (
+        inside
+        or (
+            abs(d_az) <= half_w + az_half + off_half + _TOL
+            and el_max >= elev - beta - _TOL
+            and el_min <= elev + beta + _TOL
+        )
+    )
+    return cand, elev, alpha, beta, half_w, inside
+
+
+@numba.njit(**_JIT)
+def _rotation_angle(Ra: np.ndarray, Rb: np.ndarray) -> float:
+    """Angle (rad) of the rotation between the 3 × 3 blocks of ``Ra`` and ``Rb``."""
+    tr = 0.0
+    for i in range(3):
+        for j in range(3):
+            tr += Ra[i, j] * Rb[i, j]
+    return math.acos(min(max((tr - 1.0) / 2.0, -1.0), 1.0))
+
+
+@numba.njit(**_JIT)
+def mover_pairs(
+    P_knots: np.ndarray,
+    ka: np.ndarray,
+    kb: np.ndarray,
+    first: np.ndarray,
+    last: np.ndarray,
+    w: np.ndarray,
+    T_world_from_sensor: np.ndarray,
+    column_azimuth: np.ndarray,
+    ray_azimuth_offset: np.ndarray,
+    el_sorted: np.ndarray,
+    max_range: float,
+    body_centre: np.ndarray,
+    body_radius: np.ndarray,
+):  # type: ignore[no-untyped-def]
+    """The (column, body) pairs whose rays may meet a moving body, culled conservatively.
+
+    Blocks b of columns ``first[b]..last[b]`` see body g at the pose interpolated between knot poses
+    ``P_knots[ka[b], g]`` and ``P_knots[kb[b], g]`` (``(K, G, 3, 4)``) with each column's weight ``w``.
+    (1) Per block, the body's bounding sphere grown by its own motion and the sensor's within the
+    block, against the block's azimuth window and the rays' elevations; (2) per column of a surviving
+    block, the sphere at the column's time. ``el_sorted (M,)``: the rays' elevations, sorted.
+
+    Returns (column k, body g, pose (n, 3, 4), near: the static distance under which a ray cannot keep
+    a body hit, inside, sphere azimuth alpha, azimuth half-width, and [lo, hi): the elevation window as
+    indices into ``el_sorted``).
+    """
+    nb, G = first.shape[0], body_centre.shape[0]
+    M = el_sorted.shape[0]
+    el_min, el_max = el_sorted[0], el_sorted[M - 1]
+    off_mid = 0.5 * (ray_azimuth_offset.max() + ray_azimuth_offset.min())
+    off_half = 0.5 * (ray_azimuth_offset.max() - ray_azimuth_offset.min())
+    s_grow, turn = np.zeros(nb), np.zeros(nb)
+    for b in range(nb):
+        mc = (first[b] + last[b]) // 2
+        Tm = T_world_from_sensor[mc]
+        for k in range(first[b], last[b] + 1):
+            Tk = T_world_from_sensor[k]
+            dx, dy, dz = Tk[0, 3] - Tm[0, 3], Tk[1, 3] - Tm[1, 3], Tk[2, 3] - Tm[2, 3]
+            s_grow[b] = max(s_grow[b], math.sqrt(dx * dx + dy * dy + dz * dz))
+            turn[b] = max(turn[b], _rotation_angle(Tm, Tk))
+    cap = 0
+    for b in range(nb):
+        cap += last[b] - first[b] + 1
+    cap *= G
+    k_out, g_out = np.empty(cap, np.int64), np.empty(cap, np.int64)
+    P_out = np.empty((cap, 3, 4))
+    near, inside = np.empty(cap), np.empty(cap, np.bool_)
+    alpha, half_w = np.empty(cap), np.empty(cap)
+    lo, hi = np.empty(cap, np.int64), np.empty(cap, np.int64)
+    ca, cb, c_w = np.empty(3), np.empty(3), np.empty(3)
+    Pk = np.empty((3, 4))
+    n = 0
+    for g in range(G):
+        cl, r = body_centre[g], body_radius[g]
+        for b in range(nb):
+            Pa, Pb = P_knots[ka[b], g], P_knots[kb[b], g]
+            for c in range(3):
+                ca[c] = Pa[c, 0] * cl[0] + Pa[c, 1] * cl[1] + Pa[c, 2] * cl[2] + Pa[c, 3]
+                cb[c] = Pb[c, 0] * cl[0] + Pb[c, 1] * cl[1] + Pb[c, 2] * cl[2] + Pb[c, 3]
+            grow = 0.5 * math.sqrt((cb[0] - ca[0]) ** 2 + (cb[1] - ca[1]) ** 2 + (cb[2] - ca[2]) ** 2) + 1e-4
+            Tm = T_world_from_sensor[(first[b] + last[b]) // 2]
+            q = [0.5 * (ca[c] + cb[c]) - Tm[c, 3] for c in range(3)]
+            px = Tm[0, 0] * q[0] + Tm[1, 0] * q[1] + Tm[2, 0] * q[2]  # R^T q
+            py = Tm[0, 1] * q[0] + Tm[1, 1] * q[1] + Tm[2, 1] * q[2]
+            pz = Tm[0, 2] * q[0] + Tm[1, 2] * q[1] + Tm[2, 2] * q[2]
+            az0, az1 = column_azimuth[first[b]], column_azimuth[last[b]]
+            ok = _cone(
+                px, py, pz, r + grow + s_grow[b], 0.5 * (az0 + az1), 0.5 * abs(az0 - az1), turn[b],
+                off_mid, off_half, el_min, el_max, max_range,
+            )[0]  # fmt: skip
+            if not ok:
+                continue
+            for k in range(first[b], last[b] + 1):
+                wk = w[k]
+                for i in range(3):
+                    for j in range(4):
+                        Pk[i, j] = Pa[i, j] + wk * (Pb[i, j] - Pa[i, j])
+                Tk = T_world_from_sensor[k]
+                for c in range(3):
+                    c_w[c] = Pk[c, 0] * cl[0] + Pk[c, 1] * cl[1] + Pk[c, 2] * cl[2] + Pk[c, 3] - Tk[c, 3]
+                px = Tk[0, 0] * c_w[0] + Tk[1, 0] * c_w[1] + Tk[2, 0] * c_w[2]
+                py = Tk[0, 1] * c_w[0] + Tk[1, 1] * c_w[1] + Tk[2, 1] * c_w[2]
+                pz = Tk[0, 2] * c_w[0] + Tk[1, 2] * c_w[1] + Tk[2, 2] * c_w[2]
+                ok, elev, alph, beta, hw, ins = _cone(
+                    px, py, pz, r, column_azimuth[k], 0.0, 0.0,
+                    off_mid, off_half, el_min, el_max, max_range,
+                )  # fmt: skip
+                if not ok:
+                    continue
+                nr = math.sqrt(px * px + py * py + pz * pz) - r
+                # A margin well over rounding errors: rays whose static hit is nearer are dropped.
+                near[n] = nr - (1e-3 + 1e-4 * abs(nr))
+                k_out[n], g_out[n], P_out[n] = k, g, Pk
+                inside[n], alpha[n], half_w[n] = ins, alph, hw
+                if ins:
+                    lo[n], hi[n] = 0, M
+                else:
+                    lo[n] = np.searchsorted(el_sorted, elev - beta - _TOL, "left")
+                    hi[n] = np.searchsorted(el_sorted, elev + beta + _TOL, "right")
+                n += 1
+    return k_out[:n], g_out[:n], P_out[:n], near[:n], inside[:n], alpha[:n], half_w[:n], lo[:n], hi[:n]

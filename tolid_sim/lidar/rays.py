@@ -5,12 +5,14 @@ from __future__ import annotations
 from collections import OrderedDict
 from collections.abc import Hashable
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Protocol, runtime_checkable
 
 import mujoco
 import numpy as np
 
 from ..scene.core import CompiledScene
+from .kernels import world_directions
 from .poses import MocapPoser
 
 
@@ -34,7 +36,8 @@ class SweepRays:
     """One sweep's rays: C columns of M rays, column k cast from its own sensor pose.
 
     ``T_world_from_sensor (C, 4, 4)``: sensor pose at each column's firing time.
-    ``dirs_sensor (C, M, 3)`` and ``dirs_world (C, M, 3)``: unit directions (float64).
+    ``dirs_sensor (C, M, 3)`` float32 unit directions; :attr:`dirs_world` the same in the world frame
+    (computed on first use, by the thread that casts the rays).
     ``column_azimuth (C,)``, ``ray_azimuth_offset (M,)``, ``ray_elevation (M,)``: the same directions
     as angles in the sensor frame (ray (k, m) has azimuth column_azimuth[k] + ray_azimuth_offset[m]);
     backends use them to cull moving bodies.
@@ -54,7 +57,6 @@ class SweepRays:
 
     T_world_from_sensor: np.ndarray
     dirs_sensor: np.ndarray
-    dirs_world: np.ndarray
     column_azimuth: np.ndarray
     ray_azimuth_offset: np.ndarray
     ray_elevation: np.ndarray
@@ -70,15 +72,23 @@ class SweepRays:
 
     def __post_init__(self) -> None:
         if self.columns is None:
-            object.__setattr__(self, "columns", (0, int(self.dirs_world.shape[0])))
+            object.__setattr__(self, "columns", (0, int(self.dirs_sensor.shape[0])))
+
+    @cached_property
+    def dirs_world(self) -> np.ndarray:
+        """(C, M, 3) float32 unit directions in the world frame, each column rotated by its pose."""
+        return world_directions(
+            np.ascontiguousarray(self.dirs_sensor, dtype=np.float32),
+            np.ascontiguousarray(self.T_world_from_sensor),
+        )
 
     @property
     def n_columns(self) -> int:
-        return int(self.dirs_world.shape[0])
+        return int(self.dirs_sensor.shape[0])
 
     @property
     def rays_per_column(self) -> int:
-        return int(self.dirs_world.shape[1])
+        return int(self.dirs_sensor.shape[1])
 
 
 @dataclass(frozen=True)

@@ -104,20 +104,35 @@ def intensity_and_keep_one(
     return inten, base / (1.0 + (noise_floor / power) ** params[7])
 
 
-def draw_noise(n: int, std: float, rng: np.random.Generator) -> np.ndarray | None:
-    """(n,) float32 range noise N(0, std²) in metres, or None when ``std`` is 0 (nothing drawn)."""
+def draw_noise_uniforms(n: int, std: float, rng: np.random.Generator) -> np.ndarray | None:
+    """(2, ceil(n / 2)) float32 uniforms in [0, 1) from which :func:`noise_of` makes the range noise of
+    n rays, or None when ``std`` is 0 (nothing drawn)."""
     if std <= 0:
         return None
-    # Box-Muller on float32 uniforms (half the cost of the ziggurat here): two normals per pair.
-    half = (n + 1) // 2
-    u = rng.random((2, half), dtype=np.float32)
-    rho = np.sqrt(np.float32(-2.0) * np.log1p(-u[0]))  # 1 - u in (0, 1]: finite
-    rho *= np.float32(std)
-    theta = u[1] * np.float32(2.0 * np.pi)
-    out = np.empty(2 * half, np.float32)
-    np.multiply(rho, np.cos(theta), out=out[:half])
-    np.multiply(rho, np.sin(theta), out=out[half:])
-    return out[:n]
+    return rng.random((2, (n + 1) // 2), dtype=np.float32)
+
+
+def noise_of(uniforms: np.ndarray | None, std: float, start: int, stop: int) -> np.ndarray | None:
+    """(stop − start,) float32 range noise N(0, std²) in metres of rays [start, stop) of the grid whose
+    :func:`draw_noise_uniforms` are ``uniforms`` (None: no noise). Box-Muller on float32 uniforms (half
+    the cost of the ziggurat): pair p gives ray p its cosine half and ray p + ceil(n / 2) its sine half,
+    so any split of the grid into ranges gives the same values."""
+    if uniforms is None:
+        return None
+    half = uniforms.shape[1]
+    parts = [np.empty(0, np.float32)]
+    for lo, hi, wave, shift in ((start, min(stop, half), np.cos, 0), (max(start, half), stop, np.sin, half)):
+        if hi > lo:
+            u0, u1 = uniforms[0, lo - shift : hi - shift], uniforms[1, lo - shift : hi - shift]
+            rho = np.sqrt(np.float32(-2.0) * np.log1p(-u0))  # 1 - u in (0, 1]: finite
+            rho *= np.float32(std)
+            parts.append(rho * wave(u1 * np.float32(2.0 * np.pi)))
+    return parts[-1] if len(parts) == 2 else np.concatenate(parts)
+
+
+def draw_noise(n: int, std: float, rng: np.random.Generator) -> np.ndarray | None:
+    """(n,) float32 range noise N(0, std²) in metres, or None when ``std`` is 0 (nothing drawn)."""
+    return noise_of(draw_noise_uniforms(n, std, rng), std, 0, n)
 
 
 def draw_uniform(n: int, drop: Drop, rng: np.random.Generator) -> np.ndarray | None:

@@ -132,7 +132,9 @@ def simulate_sweep(
     pattern = spec.pattern
     if pattern.n_columns * pattern.n_channels == 0:  # pragma: no cover - pattern_of raises first
         raise LidarError(f"LiDAR {lidar.name!r} fires no rays")
-    caster = backend if isinstance(backend, RayCaster) else cached_backend(backend, compiled, threads)
+    caster = (
+        cached_backend(backend, compiled, threads) if backend is None or isinstance(backend, str) else backend
+    )
     T_el = spec.T_ego_from_lidar if T_ego_from_lidar is None else np.asarray(T_ego_from_lidar, float)
     C, J = pattern.n_columns, pattern.n_channels
     t_end = float(t_end)
@@ -140,8 +142,8 @@ def simulate_sweep(
 
     # Poses: the sensor at every column, the agents at every slice.
     t_col = column_times(pattern, lidar, t_end)
-    T_ws = np.asarray(compiled.T_world_from_ego(t_col)).reshape(C, 4, 4) @ T_el
-    T_end = np.asarray(compiled.T_world_from_ego(t_end)).reshape(4, 4) @ T_el
+    T_all = np.asarray(compiled.T_world_from_ego(np.append(t_col, t_end))).reshape(C + 1, 4, 4) @ T_el
+    T_ws, T_end = T_all[:C], T_all[C]
     n_slices = (C if slices is None else int(slices)) if lidar.rolling else 1
     if n_slices < 1:
         raise LidarError(f"slices must be >= 1 (got {slices})")
@@ -151,13 +153,11 @@ def simulate_sweep(
     mid = (np.searchsorted(col_slice, s_ids) + np.searchsorted(col_slice, s_ids, "right") - 1) // 2
 
     dirs_s = spec.directions  # (C, M, 3) sensor frame
-    dirs_w = kernels.world_directions(dirs_s, T_ws)
     az_off, el = spec.ray_angles
     std = lidar.noise.range_std_m
     rays = SweepRays(
         T_world_from_sensor=T_ws,
         dirs_sensor=dirs_s,
-        dirs_world=dirs_w,
         column_azimuth=pattern.column_azimuth,
         ray_azimuth_offset=az_off,
         ray_elevation=el,
@@ -169,21 +169,19 @@ def simulate_sweep(
         key=(spec.json, T_el.tobytes()),
     )
     # Random draws cover the full (C, J) grid, so they depend neither on which rays hit nor on threads.
-    noise = realism.draw_noise(C * J, std, rng)
+    noise = realism.draw_noise_uniforms(C * J, std, rng)
     uniform = realism.draw_uniform(C * J, lidar.drop, rng)
     compensated = (not lidar.rolling) or lidar.motion_compensate
-    if lidar.rolling and compensated:  # column frame -> frame at t_end
-        A = (geometry.invert_transform(T_end) @ T_ws)[:, :3, :]
-    else:  # raw, or every column fired from the pose at t_end
-        A = np.eye(4)[None, :3, :]
     ctx = _Context(
         compiled,
         lidar,
         spec,
         pattern,
         realism.realism_model(lidar.intensity, lidar.drop),
-        np.ascontiguousarray(A),
-        np.empty(0, np.float32) if noise is None else noise,
+        # Raw points stay in their column's frame; without rolling every column fires from T_end.
+        bool(lidar.rolling and compensated),
+        geometry.invert_transform(T_end),
+        noise,
         np.empty(0, np.float32) if uniform is None else uniform,
     )
     bounds = _chunks(C, caster.threads)
@@ -196,7 +194,6 @@ def simulate_sweep(
                 rays,
                 T_world_from_sensor=T_ws[a:b],
                 dirs_sensor=dirs_s[a:b],
-                dirs_world=dirs_w[a:b],
                 column_azimuth=pattern.column_azimuth[a:b],
                 columns=(int(a), int(b)),
                 ego_dist=ego[a:b],
@@ -259,8 +256,9 @@ class _Context:
     spec: _Spec
     pattern: BeamPattern
     realism: realism.RealismModel
-    A_out_from_sensor: np.ndarray  # (C or 1, 3, 4): column's sensor frame -> the points' frame
-    noise: np.ndarray  # (C·J,) float32 range noise (m), or (0,): no noise
+    compensate: bool  # points into the frame at t_end (else each stays in its column's sensor frame)
+    T_end_from_world: np.ndarray  # (4, 4)
+    noise_uniforms: np.ndarray | None  # realism.draw_noise_uniforms of the whole (C, J) grid
     drop_uniforms: np.ndarray  # (C·J,) float32, or (0,): no drop
 
 
@@ -272,7 +270,8 @@ def _returns(ctx: _Context, caster: RayCaster, rays: SweepRays) -> dict[str, np.
     k0, k1 = rays.columns
     n_sub = pattern.n_subrays
     centre = rays.dirs_sensor if n_sub == 1 else ctx.spec.centre_directions[k0:k1]
-    A = ctx.A_out_from_sensor if ctx.A_out_from_sensor.shape[0] == 1 else ctx.A_out_from_sensor[k0:k1]
+    J = pattern.n_channels
+    noise = realism.noise_of(ctx.noise_uniforms, float(lidar.noise.range_std_m), k0 * J, k1 * J)
     out = kernels.sweep_returns(
         np.ascontiguousarray(hits.dist).reshape(-1),
         np.ascontiguousarray(hits.ego_dist, dtype=np.float32).reshape(-1),
@@ -281,9 +280,8 @@ def _returns(ctx: _Context, caster: RayCaster, rays: SweepRays) -> dict[str, np.
         rays.dirs_world.reshape(-1, 3),
         pattern.n_channels,
         n_sub,
-        k0 * pattern.n_channels,
-        ctx.noise,
-        ctx.drop_uniforms,
+        np.empty(0, np.float32) if noise is None else noise,
+        ctx.drop_uniforms[k0 * J : k1 * J],
         float(lidar.range_m.min),
         float(lidar.range_m.max),
         compiled.geom_reflectivity,
@@ -292,7 +290,9 @@ def _returns(ctx: _Context, caster: RayCaster, rays: SweepRays) -> dict[str, np.
         ctx.realism.intensity_code,
         ctx.realism.drop_code,
         ctx.realism.params,
-        A,
+        np.ascontiguousarray(rays.T_world_from_sensor),
+        ctx.T_end_from_world,
+        ctx.compensate,
         np.ascontiguousarray(centre, dtype=np.float32),
         pattern.column_time[k0:k1],
         pattern.time_offset,
@@ -334,13 +334,21 @@ class _Spec:
 _SPEC_CACHE: dict[str, _Spec] = {}
 
 
+_SPEC_OF_OBJECT: dict[int, tuple[LidarSpec, _Spec]] = {}
+
+
 def _spec_of(lidar: LidarSpec) -> _Spec:
-    """The cached :class:`_Spec` of ``lidar`` (keyed by its JSON, so equal specs share one)."""
+    """The cached :class:`_Spec` of ``lidar`` (keyed by its JSON, so equal specs share one; specs are
+    frozen, so a spec object seen before is looked up by identity, without serialising it again)."""
+    seen = _SPEC_OF_OBJECT.get(id(lidar))
+    if seen is not None and seen[0] is lidar:
+        return seen[1]
     key = lidar.model_dump_json()
     out = _SPEC_CACHE.get(key)
     if out is None:
         if len(_SPEC_CACHE) > 16:
             _SPEC_CACHE.clear()
+            _SPEC_OF_OBJECT.clear()
         pattern = pattern_of(lidar)
         dirs = pattern.directions(subrays=True).astype(np.float32)
         dirs.setflags(write=False)
@@ -350,4 +358,7 @@ def _spec_of(lidar: LidarSpec) -> _Spec:
         az_off.setflags(write=False)
         el.setflags(write=False)
         out = _SPEC_CACHE[key] = _Spec(key, pattern, T_el, dirs, (az_off, el))
+    if len(_SPEC_OF_OBJECT) > 64:
+        _SPEC_OF_OBJECT.clear()
+    _SPEC_OF_OBJECT[id(lidar)] = (lidar, out)  # the spec is kept alive, so its id is not reused
     return out
