@@ -60,7 +60,6 @@ class EmbreeMesh:
         off here: 20 % faster on the urban scene with identical hits on every preset's sweep."""
         self.mesh = mesh
         self.tri_geom = np.ascontiguousarray(mesh.tri_geom, dtype=np.int32)
-        self._geom_of_prim = np.append(self.tri_geom, np.int32(-1))  # primID -1 (miss) -> geom -1
         self.empty = mesh.n_triangles == 0
         if not self.empty:
             self.scene = _rtcs.EmbreeScene(device=_shared_device(), robust=robust)
@@ -108,8 +107,7 @@ class EmbreeMesh:
         prim = np.concatenate([o["primID"] for o in outs]) if len(outs) > 1 else outs[0]["primID"]
         tf = np.concatenate([o["tfar"] for o in outs]) if len(outs) > 1 else outs[0]["tfar"]
         ng = np.concatenate([o["Ng"] for o in outs]) if len(outs) > 1 else outs[0]["Ng"]
-        tf[prim < 0] = np.inf
-        return tf, np.take(self._geom_of_prim, prim), ng  # np.take: faster than fancy indexing here
+        return tf, kernels.hit_geoms(prim, tf, self.tri_geom), ng
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -121,54 +119,6 @@ def _unit(v: np.ndarray) -> np.ndarray:
 
 def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2]
-
-
-def _knots(rays: SweepRays):  # type: ignore[no-untyped-def]
-    """Where moving bodies are posed, for the columns of ``rays``: returns (first, last) column of each
-    culling block (local to the chunk), the knot indices (ka, kb) bounding each block, each column's
-    block and interpolation weight w, and the knot times.
-
-    With few time slices (at most one per :data:`BLOCK` columns) blocks are the slices and the knots
-    their exact times (w = 0). Otherwise knots sit every BLOCK columns of the whole sweep and a
-    column's body pose is the linear interpolation of the knot poses at its time: for a body at speed v
-    turning on radius ρ the position error is at most (v·Δt)²/(8ρ) with Δt ≤ BLOCK columns (0.006 mm
-    at 15 m/s, ρ = 10 m, Δt = 1.6 ms), rotations likewise ((ω·Δt)²/8). Knots do not depend on how
-    the sweep is chunked across threads."""
-    cs = rays.column_slice
-    C_all = cs.shape[0]
-    k0, k1 = rays.columns
-    S = rays.slice_time.shape[0]
-    if S <= -(-C_all // BLOCK) + 1:
-        first_all = np.searchsorted(cs, np.arange(S))
-        last_all = np.append(first_all[1:], C_all) - 1
-        keep = (last_all >= k0) & (first_all < k1)
-        first = np.maximum(first_all[keep], k0) - k0
-        last = np.minimum(last_all[keep], k1 - 1) - k0
-        ka = np.flatnonzero(keep)
-        col_block = np.searchsorted(first, np.arange(k1 - k0), "right") - 1
-        return (
-            first,
-            last,
-            np.arange(ka.size),
-            np.arange(ka.size),
-            col_block,
-            np.zeros(k1 - k0),
-            rays.slice_time[ka],
-        )
-    t_col = rays.slice_time[cs]
-    b0, b1 = k0 // BLOCK, -(-k1 // BLOCK)
-    starts = np.arange(b0, b1) * BLOCK
-    first = np.maximum(starts, k0) - k0
-    last = np.minimum(starts + BLOCK, k1) - 1 - k0
-    knot_cols = np.minimum(np.arange(b0, b1 + 1) * BLOCK, C_all - 1)
-    times = t_col[knot_cols]
-    cols = np.arange(k0, k1)
-    col_block = cols // BLOCK - b0
-    ta, tb = times[col_block], times[col_block + 1]
-    span = tb - ta
-    w = np.divide(t_col[cols] - ta, span, out=np.zeros(cols.shape[0]), where=span > 0)
-    nb = b1 - b0
-    return first, last, np.arange(nb), np.arange(1, nb + 1), col_block, w, times
 
 
 class EmbreeBackend:
@@ -294,13 +244,13 @@ class EmbreeBackend:
     # -- sweeps -------------------------------------------------------------------------------------
     def cast_sweep(self, rays: SweepRays) -> SweepHits:
         C, M = rays.n_columns, rays.rays_per_column
-        T = rays.T_world_from_sensor
         dirs_w = rays.dirs_world.reshape(-1, 3)
-        origins = np.repeat(T[:, :3, 3].astype(np.float32), M, axis=0)
         pool = self._pool if rays.worker is None else None
         ego = self.ego_distances(rays) if rays.ego_dist is None else rays.ego_dist
         # A ray that meets the ego first returns nothing: nothing beyond the ego needs tracing.
-        tfar = np.minimum(ego.reshape(-1), np.float32(rays.max_range))
+        origins, tfar = kernels.static_rays(
+            np.ascontiguousarray(rays.T_world_from_sensor), M, ego.reshape(-1), float(rays.max_range)
+        )
         dist, geom, ng = self._static.trace(origins, dirs_w, tfar, pool)
         if self._movers:
             self._cast_groups(rays, dist, geom, ng, pool)
@@ -317,14 +267,17 @@ class EmbreeBackend:
         """Trace the rays that may meet a moving body in the body's frame; keep hits nearer than
         ``dist`` (``dist``, ``geom`` and the world-frame normals ``ng`` are updated in place).
 
-        Body poses are evaluated at knots and interpolated linearly in between (see :func:`_knots`).
+        Body poses are evaluated at knots and interpolated linearly in between
+        (see :func:`.kernels.mover_knots`).
         Culling, all conservative: (1) per block of columns, each body's bounding sphere grown by its
         own and the sensor's motion within the block against the block's azimuth/elevation window;
         (2) per column of a surviving block, the sphere at the column's time; (3) per ray, the
         elevation window, then the exact ray-sphere test. Surviving rays are clipped to the sphere
         and traced together in the movers' scene.
         """
-        first, last, ka, kb, _, w, times = _knots(rays)
+        first, last, ka, kb, w, times = kernels.mover_knots(
+            rays.column_slice, rays.slice_time, *rays.columns, BLOCK
+        )
         P = rays.poser.pose_interp(self._group_mocap, times)  # (K, G, 3, 4)
         T_s = np.ascontiguousarray(rays.T_world_from_sensor)
         el = rays.ray_elevation

@@ -424,3 +424,97 @@ def mover_pairs(
                     hi[n] = np.searchsorted(el_sorted, elev + beta + _TOL, "right")
                 n += 1
     return k_out[:n], g_out[:n], P_out[:n], near[:n], inside[:n], alpha[:n], half_w[:n], lo[:n], hi[:n]
+
+
+@numba.njit(**_JIT)
+def mover_knots(column_slice: np.ndarray, slice_time: np.ndarray, k0: int, k1: int, block: int):  # type: ignore[no-untyped-def]
+    """Where moving bodies are posed for sweep columns [k0, k1) (``column_slice (C,)``: each column's
+    time slice, ``slice_time (S,)``): returns (first, last) column of each culling block (local to
+    the chunk), the knot indices (ka, kb) bounding each block, each column's interpolation weight w
+    and the knot times.
+
+    With few time slices (at most one per ``block`` columns) blocks are the slices and the knots
+    their exact times (w = 0). Otherwise knots sit every ``block`` columns of the whole sweep and a
+    column's body pose is the linear interpolation of the knot poses at its time: for a body at speed v
+    turning on radius ρ the position error is at most (v·Δt)²/(8ρ) with Δt ≤ 32 columns (0.006 mm
+    at 15 m/s, ρ = 10 m, Δt = 1.6 ms), rotations likewise ((ω·Δt)²/8). Knots do not depend on how
+    the sweep is chunked across threads."""
+    C_all, S = column_slice.shape[0], slice_time.shape[0]
+    n = k1 - k0
+    if S <= -(-C_all // block) + 1:
+        first_all = np.searchsorted(column_slice, np.arange(S))
+        last_all = np.empty(S, np.int64)
+        last_all[: S - 1] = first_all[1:] - 1
+        last_all[S - 1] = C_all - 1
+        ka = np.flatnonzero((last_all >= k0) & (first_all < k1))
+        first = np.maximum(first_all[ka], k0) - k0
+        last = np.minimum(last_all[ka], k1 - 1) - k0
+        idx = np.arange(ka.shape[0])
+        return first, last, idx, idx.copy(), np.zeros(n), slice_time[ka]
+    b0, b1 = k0 // block, -(-k1 // block)
+    nb = b1 - b0
+    first, last = np.empty(nb, np.int64), np.empty(nb, np.int64)
+    times = np.empty(nb + 1)
+    for b in range(nb + 1):
+        times[b] = slice_time[column_slice[min((b0 + b) * block, C_all - 1)]]
+    for b in range(nb):
+        first[b] = max((b0 + b) * block, k0) - k0
+        last[b] = min((b0 + b + 1) * block, k1) - 1 - k0
+    w = np.zeros(n)
+    for i in range(n):
+        col = k0 + i
+        cb = col // block - b0
+        ta, tb = times[cb], times[cb + 1]
+        span = tb - ta
+        if span > 0:
+            w[i] = (slice_time[column_slice[col]] - ta) / span
+    return first, last, np.arange(nb), np.arange(1, nb + 1), w, times
+
+
+@numba.njit(**_JIT)
+def lerp_poses(table: np.ndarray, j: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """(T, n, 3, 4) ``table[j] + w · (table[j + 1] − table[j])`` of pose tables ``table (·, n, 3, 4)``,
+    ``j (T,)`` and weights ``w (T,)``."""
+    T, n = j.shape[0], table.shape[1]
+    out = np.empty((T, n, 3, 4))
+    for t in range(T):
+        a, b = table[j[t]], table[j[t] + 1]
+        for g in range(n):
+            for r in range(3):
+                for c in range(4):
+                    out[t, g, r, c] = a[g, r, c] + w[t] * (b[g, r, c] - a[g, r, c])
+    return out
+
+
+@numba.njit(**_JIT)
+def static_rays(T_world_from_sensor: np.ndarray, M: int, ego_dist: np.ndarray, max_range: float):  # type: ignore[no-untyped-def]
+    """(origins (C·M, 3) f32: each column's sensor position repeated for its M rays; tfar (C·M,) f32:
+    ``min(ego_dist, max_range)``) of a sweep's static trace."""
+    C = T_world_from_sensor.shape[0]
+    org = np.empty((C * M, 3), np.float32)
+    tfar = np.empty(C * M, np.float32)
+    r_max = np.float32(max_range)
+    for k in range(C):
+        x, y, z = (
+            np.float32(T_world_from_sensor[k, 0, 3]),
+            np.float32(T_world_from_sensor[k, 1, 3]),
+            np.float32(T_world_from_sensor[k, 2, 3]),
+        )
+        for i in range(k * M, (k + 1) * M):
+            org[i, 0], org[i, 1], org[i, 2] = x, y, z
+            tfar[i] = min(ego_dist[i], r_max)
+    return org, tfar
+
+
+@numba.njit(**_JIT)
+def hit_geoms(prim: np.ndarray, tfar: np.ndarray, geom_of_prim: np.ndarray) -> np.ndarray:
+    """(n,) int32 geom id of each Embree hit (-1 on a miss, ``prim`` -1), setting missed ``tfar`` to inf."""
+    out = np.empty(prim.shape[0], np.int32)
+    for i in range(prim.shape[0]):
+        p = prim[i]
+        if p < 0:
+            tfar[i] = np.inf
+            out[i] = -1
+        else:
+            out[i] = geom_of_prim[p]
+    return out

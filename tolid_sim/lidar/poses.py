@@ -16,6 +16,7 @@ import numpy as np
 
 from .. import geometry
 from ..scene.core import EGO_BODY, CompiledScene, Trajectory
+from .kernels import lerp_poses
 
 
 class MocapPoser:
@@ -68,16 +69,19 @@ class MocapPoser:
         times = np.asarray(times, dtype=np.float64).reshape(-1)
         u = times / TABLE_DT
         i0 = np.floor(u).astype(np.int64)
-        w = (u - i0)[:, None, None, None]
+        w = u - i0
         per_chunk = int(round(TABLE_CHUNK / TABLE_DT))
         chunk = np.floor_divide(i0, per_chunk)
+        if times.shape[0] == 0:
+            return np.empty((0, ids.shape[0], 3, 4))
+        c0 = int(chunk.min())
+        if c0 == chunk.max():  # the usual case: every time in one table
+            return lerp_poses(self._table(c0, ids), i0 - c0 * per_chunk, w)
         out = np.empty((times.shape[0], ids.shape[0], 3, 4))
         for c in np.unique(chunk):
             sel = np.flatnonzero(chunk == c)
             table = self._table(int(c), ids)  # (per_chunk + 2, n, 3, 4)
-            j = i0[sel] - int(c) * per_chunk
-            a, b = table[j], table[j + 1]
-            out[sel] = a + w[sel] * (b - a)
+            out[sel] = lerp_poses(table, i0[sel] - int(c) * per_chunk, w[sel])
         return out
 
     def _table(self, chunk: int, ids: np.ndarray) -> np.ndarray:
