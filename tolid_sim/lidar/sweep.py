@@ -18,11 +18,12 @@ ego vehicle's own body: a ray whose first hit is the ego returns nothing.
 
 Backends. ``mujoco`` poses the agents exactly at each slice's time; ``embree`` interpolates them
 linearly between knots at most 32 columns (and, through cached pose tables, 2 ms) apart, which moves a
-body by micrometres (see ``embree_backend._knots`` and ``poses.MocapPoser.pose_interp``).
+body by micrometres (see ``kernels.mover_knots`` and ``poses.MocapPoser.pose_interp``).
 
-Scale and threads. Everything is vectorised over rays (no per-ray Python objects). With a backend of
-several threads the columns are split into BLOCK-aligned chunks cast and post-processed in parallel;
-random numbers are drawn for the whole sweep first, so the result is identical for any thread count.
+Scale and threads. No per-ray Python objects: the per-ray work outside the ray casts runs in compiled
+loops (:mod:`.kernels`) that release the GIL. With a backend of several threads the columns are split
+into BLOCK-aligned chunks cast and post-processed in parallel; random numbers are drawn for the whole
+sweep first, so the result is identical for any thread count.
 """
 
 from __future__ import annotations
@@ -268,9 +269,8 @@ def _returns(ctx: _Context, caster: RayCaster, rays: SweepRays) -> dict[str, np.
     lidar, pattern, compiled = ctx.lidar, ctx.pattern, ctx.compiled
     hits = caster.cast_sweep(rays)
     k0, k1 = rays.columns
-    n_sub = pattern.n_subrays
+    J, n_sub = pattern.n_channels, pattern.n_subrays
     centre = rays.dirs_sensor if n_sub == 1 else ctx.spec.centre_directions[k0:k1]
-    J = pattern.n_channels
     noise = realism.noise_of(ctx.noise_uniforms, float(lidar.noise.range_std_m), k0 * J, k1 * J)
     out = kernels.sweep_returns(
         np.ascontiguousarray(hits.dist).reshape(-1),
@@ -278,7 +278,7 @@ def _returns(ctx: _Context, caster: RayCaster, rays: SweepRays) -> dict[str, np.
         np.ascontiguousarray(hits.geom, dtype=np.int32).reshape(-1),
         np.ascontiguousarray(hits.normal, dtype=np.float32).reshape(-1, 3),
         rays.dirs_world.reshape(-1, 3),
-        pattern.n_channels,
+        J,
         n_sub,
         np.empty(0, np.float32) if noise is None else noise,
         ctx.drop_uniforms[k0 * J : k1 * J],
