@@ -127,7 +127,8 @@ def sweep_returns(
     instance = np.empty(n_final, np.int32)
     geom_out = np.empty(n_final, np.int32)
     range_m = np.empty(n_final, np.float32)
-    A = np.eye(4)  # column's sensor frame -> the points' frame
+    A = np.zeros((3, 4))  # column's sensor frame -> the points' frame
+    A[0, 0] = A[1, 1] = A[2, 2] = 1.0
     i = 0
     for k in range(n_beams // J):
         if compensate:
@@ -312,6 +313,19 @@ def _cone(
 
 
 @numba.njit(**_JIT)
+def _bisect(a: np.ndarray, x: float, right: bool) -> int:
+    """``np.searchsorted(a, x, "right" if right else "left")`` for sorted ``a``."""
+    lo, hi = 0, a.shape[0]
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if a[mid] < x or (right and a[mid] == x):
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
+@numba.njit(**_JIT)
 def _rotation_angle(Ra: np.ndarray, Rb: np.ndarray) -> float:
     """Angle (rad) of the rotation between the 3 × 3 blocks of ``Ra`` and ``Rb``."""
     tr = 0.0
@@ -352,8 +366,10 @@ def mover_pairs(
     nb, G = first.shape[0], body_centre.shape[0]
     M = el_sorted.shape[0]
     el_min, el_max = el_sorted[0], el_sorted[M - 1]
-    off_mid = 0.5 * (ray_azimuth_offset.max() + ray_azimuth_offset.min())
-    off_half = 0.5 * (ray_azimuth_offset.max() - ray_azimuth_offset.min())
+    off_lo = off_hi = ray_azimuth_offset[0]
+    for m in range(M):
+        off_lo, off_hi = min(off_lo, ray_azimuth_offset[m]), max(off_hi, ray_azimuth_offset[m])
+    off_mid, off_half = 0.5 * (off_hi + off_lo), 0.5 * (off_hi - off_lo)
     s_grow, turn = np.zeros(nb), np.zeros(nb)
     for b in range(nb):
         mc = (first[b] + last[b]) // 2
@@ -384,10 +400,12 @@ def mover_pairs(
                 cb[c] = Pb[c, 0] * cl[0] + Pb[c, 1] * cl[1] + Pb[c, 2] * cl[2] + Pb[c, 3]
             grow = 0.5 * math.sqrt((cb[0] - ca[0]) ** 2 + (cb[1] - ca[1]) ** 2 + (cb[2] - ca[2]) ** 2) + 1e-4
             Tm = T_world_from_sensor[(first[b] + last[b]) // 2]
-            q = [0.5 * (ca[c] + cb[c]) - Tm[c, 3] for c in range(3)]
-            px = Tm[0, 0] * q[0] + Tm[1, 0] * q[1] + Tm[2, 0] * q[2]  # R^T q
-            py = Tm[0, 1] * q[0] + Tm[1, 1] * q[1] + Tm[2, 1] * q[2]
-            pz = Tm[0, 2] * q[0] + Tm[1, 2] * q[1] + Tm[2, 2] * q[2]
+            qx = 0.5 * (ca[0] + cb[0]) - Tm[0, 3]
+            qy = 0.5 * (ca[1] + cb[1]) - Tm[1, 3]
+            qz = 0.5 * (ca[2] + cb[2]) - Tm[2, 3]
+            px = Tm[0, 0] * qx + Tm[1, 0] * qy + Tm[2, 0] * qz  # R^T q
+            py = Tm[0, 1] * qx + Tm[1, 1] * qy + Tm[2, 1] * qz
+            pz = Tm[0, 2] * qx + Tm[1, 2] * qy + Tm[2, 2] * qz
             az0, az1 = column_azimuth[first[b]], column_azimuth[last[b]]
             ok = _cone(
                 px, py, pz, r + grow + s_grow[b], 0.5 * (az0 + az1), 0.5 * abs(az0 - az1), turn[b],
@@ -415,13 +433,16 @@ def mover_pairs(
                 nr = math.sqrt(px * px + py * py + pz * pz) - r
                 # A margin well over rounding errors: rays whose static hit is nearer are dropped.
                 near[n] = nr - (1e-3 + 1e-4 * abs(nr))
-                k_out[n], g_out[n], P_out[n] = k, g, Pk
+                k_out[n], g_out[n] = k, g
+                for i in range(3):
+                    for j in range(4):
+                        P_out[n, i, j] = Pk[i, j]
                 inside[n], alpha[n], half_w[n] = ins, alph, hw
                 if ins:
                     lo[n], hi[n] = 0, M
                 else:
-                    lo[n] = np.searchsorted(el_sorted, elev - beta - _TOL, "left")
-                    hi[n] = np.searchsorted(el_sorted, elev + beta + _TOL, "right")
+                    lo[n] = _bisect(el_sorted, elev - beta - _TOL, False)
+                    hi[n] = _bisect(el_sorted, elev + beta + _TOL, True)
                 n += 1
     return k_out[:n], g_out[:n], P_out[:n], near[:n], inside[:n], alpha[:n], half_w[:n], lo[:n], hi[:n]
 
@@ -442,24 +463,39 @@ def mover_knots(column_slice: np.ndarray, slice_time: np.ndarray, k0: int, k1: i
     C_all, S = column_slice.shape[0], slice_time.shape[0]
     n = k1 - k0
     if S <= -(-C_all // block) + 1:
-        first_all = np.searchsorted(column_slice, np.arange(S))
-        last_all = np.empty(S, np.int64)
-        last_all[: S - 1] = first_all[1:] - 1
-        last_all[S - 1] = C_all - 1
-        ka = np.flatnonzero((last_all >= k0) & (first_all < k1))
-        first = np.maximum(first_all[ka], k0) - k0
-        last = np.minimum(last_all[ka], k1 - 1) - k0
-        idx = np.arange(ka.shape[0])
-        return first, last, idx, idx.copy(), np.zeros(n), slice_time[ka]
+        # Blocks are the slices (column_slice is sorted) that overlap [k0, k1).
+        starts = np.empty(S + 1, np.int64)
+        starts[S] = C_all
+        col = 0
+        for sl in range(S):
+            while col < C_all and column_slice[col] < sl:
+                col += 1
+            starts[sl] = col
+        nb = 0
+        for sl in range(S):
+            if starts[sl + 1] - 1 >= k0 and starts[sl] < k1:
+                nb += 1
+        first, last = np.empty(nb, np.int64), np.empty(nb, np.int64)
+        idx, times = np.empty(nb, np.int64), np.empty(nb)
+        b = 0
+        for sl in range(S):
+            if starts[sl + 1] - 1 >= k0 and starts[sl] < k1:
+                first[b] = max(starts[sl], k0) - k0
+                last[b] = min(starts[sl + 1] - 1, k1 - 1) - k0
+                idx[b], times[b] = b, slice_time[sl]
+                b += 1
+        return first, last, idx, idx.copy(), np.zeros(n), times
     b0, b1 = k0 // block, -(-k1 // block)
     nb = b1 - b0
     first, last = np.empty(nb, np.int64), np.empty(nb, np.int64)
+    ka, kb = np.empty(nb, np.int64), np.empty(nb, np.int64)
     times = np.empty(nb + 1)
     for b in range(nb + 1):
         times[b] = slice_time[column_slice[min((b0 + b) * block, C_all - 1)]]
     for b in range(nb):
         first[b] = max((b0 + b) * block, k0) - k0
         last[b] = min((b0 + b + 1) * block, k1) - 1 - k0
+        ka[b], kb[b] = b, b + 1
     w = np.zeros(n)
     for i in range(n):
         col = k0 + i
@@ -468,7 +504,7 @@ def mover_knots(column_slice: np.ndarray, slice_time: np.ndarray, k0: int, k1: i
         span = tb - ta
         if span > 0:
             w[i] = (slice_time[column_slice[col]] - ta) / span
-    return first, last, np.arange(nb), np.arange(1, nb + 1), w, times
+    return first, last, ka, kb, w, times
 
 
 @numba.njit(**_JIT)
