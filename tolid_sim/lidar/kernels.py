@@ -1,25 +1,22 @@
-"""Compiled (numba) loops of a sweep: each is one pass over rays that would otherwise be dozens of
-small numpy passes, and each releases the GIL, so the per-thread chunks of a sweep run in parallel.
-
-Compiled on first use and cached on disk next to this module (``__pycache__``; numba falls back to
-its user cache directory where that is read-only). Every function is deterministic: the same inputs
-give the same bytes, whatever the thread count.
+"""Compiled loops of a sweep (:func:`.jit.njit`): each is one pass over rays that would otherwise be
+dozens of small numpy passes, and each releases the GIL, so the per-thread chunks of a sweep run in
+parallel. Every function is deterministic: the same inputs give the same bytes, whatever the thread
+count.
 """
 
 from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 
+from .jit import njit
 from .realism import intensity_and_keep_one
 
-_JIT = {"cache": True, "nogil": True, "error_model": "numpy"}
 _TOL = 1e-6  # rad, slack of the angular culling tests
 
 
-@numba.njit(**_JIT)
+@njit
 def world_directions(dirs_sensor: np.ndarray, T_world_from_sensor: np.ndarray) -> np.ndarray:
     """(C, M, 3) float32 ``R_k @ d`` of ``dirs_sensor (C, M, 3) float32`` by each column's rotation
     ``T_world_from_sensor (C, 4, 4)``."""
@@ -34,7 +31,7 @@ def world_directions(dirs_sensor: np.ndarray, T_world_from_sensor: np.ndarray) -
     return out
 
 
-@numba.njit(**_JIT)
+@njit
 def sweep_returns(
     dist: np.ndarray,
     ego_dist: np.ndarray,
@@ -154,7 +151,7 @@ def sweep_returns(
     return points, intensity, ring, column, times, sim_class, instance, geom_out, range_m, counts
 
 
-@numba.njit(**_JIT)
+@njit
 def mover_rays(
     lo: np.ndarray,
     hi: np.ndarray,
@@ -241,7 +238,7 @@ def mover_rays(
     return org[:n], dl[:n], limit[:n], ray_out[:n], pair_out[:n], t0_out[:n]
 
 
-@numba.njit(**_JIT)
+@njit
 def merge_mover_hits(
     dist: np.ndarray,
     geom: np.ndarray,
@@ -271,7 +268,7 @@ def merge_mover_hits(
             normal[r, c] = P[c, 0] * x + P[c, 1] * y + P[c, 2] * z
 
 
-@numba.njit(**_JIT)
+@njit
 def _cone(
     px: float,
     py: float,
@@ -292,6 +289,8 @@ def _cone(
     half-width, inside) of the sphere."""
     rng = math.sqrt(px * px + py * py + pz * pz)
     inside = rng <= radius
+    if not rng - radius < max_range:  # beyond every ray's reach: no angles needed
+        return False, 0.0, 0.0, 0.0, 0.0, inside
     safe = max(rng, 1e-9)
     beta = math.asin(min(max(radius / safe, 0.0), 1.0)) + turn
     elev = math.asin(min(max(pz / safe, -1.0), 1.0))
@@ -301,18 +300,15 @@ def _cone(
     else:
         half_w = math.asin(min(max(math.sin(beta) / max(math.cos(elev), 1e-9), 0.0), 1.0))
     d_az = (az_mid + off_mid - alpha + math.pi) % (2 * math.pi) - math.pi
-    cand = rng - radius < max_range and (
-        inside
-        or (
-            abs(d_az) <= half_w + az_half + off_half + _TOL
-            and el_max >= elev - beta - _TOL
-            and el_min <= elev + beta + _TOL
-        )
+    cand = inside or (
+        abs(d_az) <= half_w + az_half + off_half + _TOL
+        and el_max >= elev - beta - _TOL
+        and el_min <= elev + beta + _TOL
     )
     return cand, elev, alpha, beta, half_w, inside
 
 
-@numba.njit(**_JIT)
+@njit
 def _bisect(a: np.ndarray, x: float, right: bool) -> int:
     """``np.searchsorted(a, x, "right" if right else "left")`` for sorted ``a``."""
     lo, hi = 0, a.shape[0]
@@ -325,7 +321,7 @@ def _bisect(a: np.ndarray, x: float, right: bool) -> int:
     return lo
 
 
-@numba.njit(**_JIT)
+@njit
 def _rotation_angle(Ra: np.ndarray, Rb: np.ndarray) -> float:
     """Angle (rad) of the rotation between the 3 × 3 blocks of ``Ra`` and ``Rb``."""
     tr = 0.0
@@ -335,7 +331,7 @@ def _rotation_angle(Ra: np.ndarray, Rb: np.ndarray) -> float:
     return math.acos(min(max((tr - 1.0) / 2.0, -1.0), 1.0))
 
 
-@numba.njit(**_JIT)
+@njit
 def mover_pairs(
     P_knots: np.ndarray,
     ka: np.ndarray,
@@ -447,7 +443,7 @@ def mover_pairs(
     return k_out[:n], g_out[:n], P_out[:n], near[:n], inside[:n], alpha[:n], half_w[:n], lo[:n], hi[:n]
 
 
-@numba.njit(**_JIT)
+@njit
 def mover_knots(column_slice: np.ndarray, slice_time: np.ndarray, k0: int, k1: int, block: int):  # type: ignore[no-untyped-def]
     """Where moving bodies are posed for sweep columns [k0, k1) (``column_slice (C,)``: each column's
     time slice, ``slice_time (S,)``): returns (first, last) column of each culling block (local to
@@ -507,7 +503,7 @@ def mover_knots(column_slice: np.ndarray, slice_time: np.ndarray, k0: int, k1: i
     return first, last, ka, kb, w, times
 
 
-@numba.njit(**_JIT)
+@njit
 def lerp_poses(table: np.ndarray, j: np.ndarray, w: np.ndarray) -> np.ndarray:
     """(T, n, 3, 4) ``table[j] + w · (table[j + 1] − table[j])`` of pose tables ``table (·, n, 3, 4)``,
     ``j (T,)`` and weights ``w (T,)``."""
@@ -522,7 +518,7 @@ def lerp_poses(table: np.ndarray, j: np.ndarray, w: np.ndarray) -> np.ndarray:
     return out
 
 
-@numba.njit(**_JIT)
+@njit
 def static_rays(T_world_from_sensor: np.ndarray, M: int, ego_dist: np.ndarray, max_range: float):  # type: ignore[no-untyped-def]
     """(origins (C·M, 3) f32: each column's sensor position repeated for its M rays; tfar (C·M,) f32:
     ``min(ego_dist, max_range)``) of a sweep's static trace."""
@@ -542,7 +538,7 @@ def static_rays(T_world_from_sensor: np.ndarray, M: int, ego_dist: np.ndarray, m
     return org, tfar
 
 
-@numba.njit(**_JIT)
+@njit
 def hit_geoms(prim: np.ndarray, tfar: np.ndarray, geom_of_prim: np.ndarray) -> np.ndarray:
     """(n,) int32 geom id of each Embree hit (-1 on a miss, ``prim`` -1), setting missed ``tfar`` to inf."""
     out = np.empty(prim.shape[0], np.int32)

@@ -25,15 +25,13 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-import numba
 import numpy as np
 
 from ..spec import Drop, Intensity
+from .jit import njit
 
 INTENSITY_CARLA, INTENSITY_PHYSICAL = 0, 1
 DROP_NONE, DROP_CARLA, DROP_PHYSICAL = 0, 1, 2
-
-_JIT = {"cache": True, "nogil": True, "error_model": "numpy"}
 
 
 class RealismModel(NamedTuple):
@@ -67,7 +65,7 @@ def realism_model(intensity: Intensity, drop: Drop) -> RealismModel:
     return RealismModel(i_code, d_code, params)
 
 
-@numba.njit(**_JIT)
+@njit
 def intensity_and_keep_one(
     i_code: int, d_code: int, params: np.ndarray, dist: float, cos_incidence: float, reflectivity: float
 ) -> tuple[float, float]:
@@ -142,7 +140,7 @@ def draw_uniform(n: int, drop: Drop, rng: np.random.Generator) -> np.ndarray | N
     return rng.random(n, dtype=np.float32)
 
 
-@numba.njit(**_JIT)
+@njit
 def _intensity_and_keep_arrays(
     i_code: int, d_code: int, params: np.ndarray, dist: np.ndarray, cos_inc: np.ndarray, refl: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
