@@ -194,3 +194,17 @@ def test_range_noise_is_gaussian_and_seeded() -> None:
     assert abs(np.corrcoef(x[: n - half], x[half:])[0, 1]) < 4 / math.sqrt(n / 2)
     np.testing.assert_array_equal(x32, realism.draw_noise(n, std, np.random.default_rng(5)))
     assert realism.draw_noise(10, 0.0, np.random.default_rng(5)) is None
+
+
+def test_noise_of_any_split_equals_the_whole_grid() -> None:
+    from tolid_sim.lidar import realism
+
+    n = 1001
+    u = realism.draw_noise_uniforms(n, 0.02, np.random.default_rng(3))
+    whole = realism.noise_of(u, 0.02, 0, n)
+    assert u is not None and whole is not None and whole.shape == (n,)
+    for cuts in ([0, 500, 1001], [0, 1, 499, 501, 1000, 1001], [0, 320, 640, 1001]):
+        parts = [realism.noise_of(u, 0.02, a, b) for a, b in zip(cuts[:-1], cuts[1:], strict=True)]
+        np.testing.assert_array_equal(np.concatenate(parts), whole)
+    assert realism.noise_of(u, 0.02, 7, 7).shape == (0,)
+    assert realism.noise_of(None, 0.02, 0, n) is None
