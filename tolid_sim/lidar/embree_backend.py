@@ -1,7 +1,8 @@
 """The fast backend: Embree (embreex) on the triangulated scene, geom ids kept per triangle.
 
 Nothing is rebuilt or re-posed while a sweep runs. The static geoms, and the agents whose trajectory is
-static (parked), form one world-frame Embree scene built once. Every moving agent keeps its triangles in
+static (parked), form one world-frame Embree scene built once (and shared by the backends of several
+rigs over the same scene, which differ only in the ego). Every moving agent keeps its triangles in
 its own body frame, all of them in one "movers" scene where each body sits in its own cell of a grid;
 a ray that may reach a body (culled with the body's bounding sphere, per block of columns, then per
 column, then per ray) is brought into the body's frame at its column's time, clipped to the sphere and
@@ -13,7 +14,9 @@ threads trace chunks of rays in parallel.
 
 from __future__ import annotations
 
+import hashlib
 import math
+import weakref
 from concurrent.futures import ThreadPoolExecutor
 
 import mujoco
@@ -110,6 +113,27 @@ class EmbreeMesh:
         return tf, kernels.hit_geoms(prim, tf, self.tri_geom), ng
 
 
+_STATIC_SCENES: weakref.WeakValueDictionary[bytes, EmbreeMesh] = weakref.WeakValueDictionary()
+
+
+def _static_scene(static: TriMesh, boxes: list[tuple[np.ndarray, np.ndarray, np.ndarray]]) -> EmbreeMesh:
+    """The Embree scene of ``static`` without its triangles sealed in ``boxes`` (see
+    :func:`~tolid_sim.lidar.meshes.sealed_in_boxes`), shared by every live backend over the same static
+    geometry: the rigs of one scene differ only in the ego, so they build the BVH once."""
+    h = hashlib.blake2b(digest_size=32)
+    for a in (static.vertices, static.faces, static.tri_geom, *(x for box in boxes for x in box)):
+        a = np.ascontiguousarray(a)
+        h.update(str((a.dtype, a.shape)).encode())
+        h.update(a.data)
+    key = h.digest()
+    scene = _STATIC_SCENES.get(key)
+    if scene is None:
+        open_ = ~sealed_in_boxes(static, boxes)
+        scene = EmbreeMesh(TriMesh(static.vertices, static.faces[open_], static.tri_geom[open_]))
+        _STATIC_SCENES[key] = scene
+    return scene
+
+
 def _unit(v: np.ndarray) -> np.ndarray:
     """Rows of ``v`` (..., 3) scaled to unit length, float32 (zero rows stay zero)."""
     v = v.astype(np.float32, copy=False)
@@ -163,9 +187,8 @@ class EmbreeBackend:
         # also test the terrain 5 cm below it).
         data = mujoco.MjData(compiled.model)
         mujoco.mj_kinematics(compiled.model, data)
-        open_ = ~sealed_in_boxes(static, static_boxes(compiled.model, data))
-        self.n_sealed = int(static.n_triangles - np.count_nonzero(open_))
-        self._static = EmbreeMesh(TriMesh(static.vertices, static.faces[open_], static.tri_geom[open_]))
+        self._static = _static_scene(static, static_boxes(compiled.model, data))
+        self.n_sealed = int(static.n_triangles - self._static.mesh.n_triangles)
         self._movers = movers
         self._group_mocap = np.array([g.mocap_id for g in movers], dtype=np.int64)
         self._group_body = np.array([g.body_id for g in movers], dtype=np.int64)

@@ -323,3 +323,24 @@ def test_terrain_sealed_under_a_slab_changes_no_hit() -> None:
     np.testing.assert_array_equal(res[0].geom, res[1].geom)
     both = res[0].hit
     np.testing.assert_allclose(res[0].dist[both], res[1].dist[both], atol=2e-4)
+
+
+@needs_embree
+def test_rigs_of_one_scene_share_the_static_bvh() -> None:
+    from tolid_sim.lidar.testing import plane_scene
+    from tolid_sim.scene.core import resize_ego
+
+    first = street_scene(n_agents=2, seed=1)
+    resize_ego(first.scene.mjspec, 3.9, 1.7, 1.4, 0.8)  # another rig's vehicle over the same scene
+    second = first.scene.compile()
+    a, b = make_backend("embree", first, threads=1), make_backend("embree", second, threads=1)
+    assert a._static is b._static  # one BVH for both
+    assert a.meshes.ego.vertices.shape == b.meshes.ego.vertices.shape
+    assert not np.allclose(a.meshes.ego.vertices, b.meshes.ego.vertices)  # each keeps its own ego
+    assert a.n_sealed == b.n_sealed
+    assert make_backend("embree", plane_scene(), threads=1)._static is not a._static
+    # Sweeps through the shared scene see each rig's own ego.
+    lidar = make_lidar(8, 90, elevation=(-40.0, -10.0), height=1.2)
+    sa = simulate_sweep(first, first.new_data(), lidar, 0.5, np.random.default_rng(0), a)
+    sb = simulate_sweep(second, second.new_data(), lidar, 0.5, np.random.default_rng(0), b)
+    assert sa.n_ego != sb.n_ego
