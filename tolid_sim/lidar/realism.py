@@ -74,17 +74,13 @@ def intensity_and_keep_one(
     The attenuation exp(−2a·d) is evaluated once in float32 (relative error ~1e-7), shared by the
     physical intensity and the physical SNR: a scalar float64 exp costs twice as much here."""
     a = params[0]
-    rho = min(max(reflectivity, 0.0), 1.0)
     d = max(dist, 1e-6)
-    if i_code == INTENSITY_CARLA:
-        inten = float(math.exp(np.float32(-a * dist)))
-        if d_code != DROP_PHYSICAL:
-            power = 0.0  # not needed
-        else:
-            power = rho * abs(cos_incidence) * float(math.exp(np.float32(-2.0 * a * d)))
-    else:
-        power = rho * abs(cos_incidence) * float(math.exp(np.float32(-2.0 * a * d)))
-        inten = power if dist >= 1e-6 else rho * abs(cos_incidence) * math.exp(-2.0 * a * dist)
+    power = 0.0  # ρ·|cos θ|·exp(−2a·d), needed by the physical models only
+    if i_code == INTENSITY_PHYSICAL or d_code == DROP_PHYSICAL:
+        power = (
+            min(max(reflectivity, 0.0), 1.0) * abs(cos_incidence) * float(math.exp(np.float32(-2.0 * a * d)))
+        )
+    inten = float(math.exp(np.float32(-a * dist))) if i_code == INTENSITY_CARLA else power
     inten = min(max(inten, 0.0), 1.0)
     if d_code == DROP_NONE:
         return inten, 1.0
@@ -118,14 +114,16 @@ def noise_of(uniforms: np.ndarray | None, std: float, start: int, stop: int) -> 
     if uniforms is None:
         return None
     half = uniforms.shape[1]
-    parts = [np.empty(0, np.float32)]
+    parts = []
     for lo, hi, wave, shift in ((start, min(stop, half), np.cos, 0), (max(start, half), stop, np.sin, half)):
         if hi > lo:
             u0, u1 = uniforms[0, lo - shift : hi - shift], uniforms[1, lo - shift : hi - shift]
             rho = np.sqrt(np.float32(-2.0) * np.log1p(-u0))  # 1 - u in (0, 1]: finite
             rho *= np.float32(std)
             parts.append(rho * wave(u1 * np.float32(2.0 * np.pi)))
-    return parts[-1] if len(parts) == 2 else np.concatenate(parts)
+    if len(parts) == 1:
+        return parts[0]
+    return np.concatenate(parts) if parts else np.empty(0, np.float32)
 
 
 def draw_noise(n: int, std: float, rng: np.random.Generator) -> np.ndarray | None:
