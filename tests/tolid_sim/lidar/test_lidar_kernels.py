@@ -43,12 +43,7 @@ def _returns(**over):  # type: ignore[no-untyped-def]
     }
     args.update(over)
     m = args.pop("realism")
-    order = list(args)
-    order.insert(order.index("T_world_from_sensor"), "realism_params")
-    order.insert(order.index("realism_params"), "d_code")
-    order.insert(order.index("d_code"), "i_code")
-    args.update(i_code=m.intensity_code, d_code=m.drop_code, realism_params=m.params)
-    out = kernels.sweep_returns(*(args[k] for k in order))
+    out = kernels.sweep_returns(**args, i_code=m.intensity_code, d_code=m.drop_code, realism_params=m.params)
     names = ("points", "intensity", "ring", "column", "time", "sim_class", "instance", "geom", "range_m")
     return dict(zip(names, out[:9], strict=True)), out[9]
 
