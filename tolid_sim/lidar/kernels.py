@@ -375,18 +375,10 @@ def mover_pairs(
             dx, dy, dz = Tk[0, 3] - Tm[0, 3], Tk[1, 3] - Tm[1, 3], Tk[2, 3] - Tm[2, 3]
             s_grow[b] = max(s_grow[b], math.sqrt(dx * dx + dy * dy + dz * dz))
             turn[b] = max(turn[b], _rotation_angle(Tm, Tk))
+    # (1) blocks: which bodies each block of columns may see; the survivors size the outputs.
+    cand = np.zeros((G, nb), np.bool_)
+    ca, cb = np.empty(3), np.empty(3)
     cap = 0
-    for b in range(nb):
-        cap += last[b] - first[b] + 1
-    cap *= G
-    k_out, g_out = np.empty(cap, np.int64), np.empty(cap, np.int64)
-    P_out = np.empty((cap, 3, 4))
-    near, inside = np.empty(cap), np.empty(cap, np.bool_)
-    alpha, half_w = np.empty(cap), np.empty(cap)
-    lo, hi = np.empty(cap, np.int64), np.empty(cap, np.int64)
-    ca, cb, c_w = np.empty(3), np.empty(3), np.empty(3)
-    Pk = np.empty((3, 4))
-    n = 0
     for g in range(G):
         cl, r = body_centre[g], body_radius[g]
         for b in range(nb):
@@ -403,12 +395,27 @@ def mover_pairs(
             py = Tm[0, 1] * qx + Tm[1, 1] * qy + Tm[2, 1] * qz
             pz = Tm[0, 2] * qx + Tm[1, 2] * qy + Tm[2, 2] * qz
             az0, az1 = column_azimuth[first[b]], column_azimuth[last[b]]
-            ok = _cone(
+            cand[g, b] = _cone(
                 px, py, pz, r + grow + s_grow[b], 0.5 * (az0 + az1), 0.5 * abs(az0 - az1), turn[b],
                 off_mid, off_half, el_min, el_max, max_range,
             )[0]  # fmt: skip
-            if not ok:
+            if cand[g, b]:
+                cap += last[b] - first[b] + 1
+    # (2) the columns of the surviving blocks.
+    k_out, g_out = np.empty(cap, np.int64), np.empty(cap, np.int64)
+    P_out = np.empty((cap, 3, 4))
+    near, inside = np.empty(cap), np.empty(cap, np.bool_)
+    alpha, half_w = np.empty(cap), np.empty(cap)
+    lo, hi = np.empty(cap, np.int64), np.empty(cap, np.int64)
+    c_w = np.empty(3)
+    Pk = np.empty((3, 4))
+    n = 0
+    for g in range(G):
+        cl, r = body_centre[g], body_radius[g]
+        for b in range(nb):
+            if not cand[g, b]:
                 continue
+            Pa, Pb = P_knots[ka[b], g], P_knots[kb[b], g]
             for k in range(first[b], last[b] + 1):
                 wk = w[k]
                 for i in range(3):
