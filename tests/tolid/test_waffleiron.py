@@ -11,6 +11,7 @@ from tolid.models.tolid import count_parameters
 from tolid.models.waffleiron import (
     PLANES,
     DropPath,
+    LayerScale,
     WaffleIron,
     WaffleIronGrids,
     knn_indices,
@@ -157,3 +158,17 @@ def test_parameter_counts_match_published_sizes(depth: int, width: int, expected
     with torch.device("meta"):
         model = WaffleIron(5, depth, width)
     assert abs(count_parameters(model) - expected) / expected < 0.06
+
+
+def test_official_layer_scale_initialisation() -> None:
+    """``layer_scale_init=None``: each channel's scale ~ U(-1, 1), the default init of the official depthwise
+    ``Conv1d(C, C, 1, groups=C, bias=False)`` LayerScale (kaiming_uniform a=sqrt(5), fan-in 1: bound 1)."""
+    torch.manual_seed(0)
+    official = nn.Conv1d(768, 768, 1, groups=768, bias=False).weight.detach().flatten()
+    model = tiny(depth=3, width=768, layer_norm=True, layer_scale_init=None)
+    gammas = torch.cat([m.gamma.detach() for m in model.modules() if isinstance(m, LayerScale)])
+    assert gammas.numel() == 3 * 2 * 768
+    for g in (gammas, official):
+        assert -1.0 <= float(g.min()) < -0.99 and 0.99 < float(g.max()) <= 1.0
+        assert abs(float(g.mean())) < 0.05 and abs(float(g.std()) - 3**-0.5) < 0.02  # U(-1, 1): std 1/sqrt(3)
+    assert torch.equal(tiny(layer_scale_init=1e-2).layers[0].channel.scale.gamma, torch.full((32,), 1e-2))

@@ -6,6 +6,8 @@
 name: paper
 model:
   preset: paper
+  wi_layer_norm: true          # LayerNorm in every layer, as ScaLR's WI-48-768 (layernorm: True)
+  wi_layer_scale_init: null    # official WaffleIron LayerScale: depthwise Conv1d default init, U(-1, 1)
 data:
   voxel_size: 0.1
   max_points: 20000

@@ -40,7 +40,8 @@ class TolidConfig:
     """Configuration of the coupled model (and of the teacher it is distilled from).
 
     Backbone: ``in_channels``, ``wi_depth`` (``D_w``), ``wi_width`` (``C_w``), ``grids``,
-    ``wi_layer_norm``, ``wi_layer_scale_init``, ``wi_drop_path``; ``knn_k`` is the neighbourhood size the
+    ``wi_layer_norm``, ``wi_layer_scale_init`` (``None``: the official ``U(-1, 1)`` draw),
+    ``wi_drop_path``; ``knn_k`` is the neighbourhood size the
     data pipeline must use for the kNN indices. Student/teacher: ViT names of
     :func:`~tolid.models.vit.build_vit` and optional checkpoint paths. Coupling: ``num_stages`` (``J``),
     ``deep_op`` (``"fa"`` or ``"fp"`` for the ablation), ``fa_heads`` (``n_h``). Finetuning:
@@ -52,8 +53,8 @@ class TolidConfig:
     wi_depth: int = 48
     wi_width: int = 768
     grids: WaffleIronGrids = field(default_factory=WaffleIronGrids)
-    wi_layer_norm: bool = False
-    wi_layer_scale_init: float = 1e-5
+    wi_layer_norm: bool = True
+    wi_layer_scale_init: float | None = None
     wi_drop_path: float = 0.0
     knn_k: int = 16
     student: str = "vitb14"
@@ -70,19 +71,23 @@ class TolidConfig:
 
     @classmethod
     def paper(cls, **overrides: object) -> TolidConfig:
-        """WI-48-768 (FOV +-64 m, z +-8 m, 0.5 m cells), ViT-B/14 student, ViT-L/14 teacher, ``J = 3``
-        (FA before blocks 4 and 8, 12 heads), 518 x 518 input (37 x 37 tokens)."""
+        """WI-48-768 (FOV +-64 m, z +-8 m, 0.5 m cells) with LayerNorm and the official LayerScale
+        initialisation (``U(-1, 1)`` per channel, ``wi_layer_scale_init=None``) as in ScaLR's WI-48-768
+        (``layernorm: True`` in configs/pretrain/WI_768_pretrain.yaml), ViT-B/14 student, ViT-L/14
+        teacher, ``J = 3`` (FA before blocks 4 and 8, 12 heads), 518 x 518 input (37 x 37 tokens)."""
         return cls(**overrides)  # type: ignore[arg-type]
 
     @classmethod
     def tiny(cls, **overrides: object) -> TolidConfig:
-        """CPU/test size: WaffleIron depth 4 width 32 (FOV +-8 m, z +-2 m, 16 x 16 x 4 cells), ``vitt14``
+        """CPU/test size: WaffleIron depth 4 width 32 (BatchNorm, LayerScale 1e-2; FOV +-8 m, z +-2 m,
+        16 x 16 x 4 cells), ``vitt14``
         student (32-d, 4 blocks), ``vitm14`` teacher (48-d), ``J = 2``, 2 FA heads, 56 x 56 input
         (4 x 4 tokens), kNN ``k = 4``."""
         base: dict[str, object] = {
             "wi_depth": 4,
             "wi_width": 32,
             "grids": WaffleIronGrids((-8.0, -8.0, -2.0), (8.0, 8.0, 2.0), (16, 16, 4)),
+            "wi_layer_norm": False,
             "wi_layer_scale_init": 1e-2,
             "knn_k": 4,
             "student": "vitt14",

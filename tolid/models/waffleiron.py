@@ -104,12 +104,26 @@ def make_norm(channels: int, layer_norm: bool) -> nn.Module:
     return ChannelNorm(channels) if layer_norm else nn.BatchNorm1d(channels)
 
 
-class LayerScale(nn.Module):
-    """Per-channel scale ``gamma (C,)`` of ``(B, C, N)`` tokens."""
+OFFICIAL_LAYER_SCALE_BOUND = 1.0
+"""The official WaffleIron LayerScale is a depthwise ``Conv1d(C, C, 1, groups=C, bias=False)`` left at
+PyTorch's default initialisation (``kaiming_uniform_(a=sqrt(5))`` on a fan-in of 1): every channel's scale
+is drawn from ``U(-1, 1)`` (waffleiron/backbone.py, ``ChannelMix.scale`` / ``SpatialMix.scale``)."""
 
-    def __init__(self, channels: int, init: float) -> None:
+
+class LayerScale(nn.Module):
+    """Per-channel scale ``gamma (C,)`` of ``(B, C, N)`` tokens.
+
+    ``init``: a constant initial value, or ``None`` for the official WaffleIron initialisation,
+    ``gamma ~ U(-1, 1)`` per channel (:data:`OFFICIAL_LAYER_SCALE_BOUND`), drawn from the global RNG.
+    """
+
+    def __init__(self, channels: int, init: float | None) -> None:
         super().__init__()
-        self.gamma = nn.Parameter(torch.full((channels,), float(init)))
+        if init is None:
+            bound = OFFICIAL_LAYER_SCALE_BOUND
+            self.gamma = nn.Parameter(torch.empty(channels).uniform_(-bound, bound))
+        else:
+            self.gamma = nn.Parameter(torch.full((channels,), float(init)))
 
     def forward(self, x: Tensor) -> Tensor:
         return x * self.gamma.view(1, -1, 1)
@@ -179,7 +193,9 @@ class SpatialMix(nn.Module):
     """Token mixing on one 2D plane: flatten (cell mean) -> depthwise conv -> ReLU -> depthwise conv ->
     inflate (gather), residual with LayerScale and DropPath."""
 
-    def __init__(self, channels: int, layer_norm: bool, layer_scale_init: float, drop_path: float) -> None:
+    def __init__(
+        self, channels: int, layer_norm: bool, layer_scale_init: float | None, drop_path: float
+    ) -> None:
         super().__init__()
         self.norm = make_norm(channels, layer_norm)
         self.ffn = nn.Sequential(
@@ -205,7 +221,9 @@ class SpatialMix(nn.Module):
 class ChannelMix(nn.Module):
     """Per-point MLP ``Conv1d(C -> C) -> ReLU -> Conv1d(C -> C)``, residual with LayerScale and DropPath."""
 
-    def __init__(self, channels: int, layer_norm: bool, layer_scale_init: float, drop_path: float) -> None:
+    def __init__(
+        self, channels: int, layer_norm: bool, layer_scale_init: float | None, drop_path: float
+    ) -> None:
         super().__init__()
         self.norm = make_norm(channels, layer_norm)
         self.mlp = nn.Sequential(
@@ -224,7 +242,7 @@ class WaffleIronLayer(nn.Module):
     """SpatialMix on plane ``plane`` then ChannelMix."""
 
     def __init__(
-        self, channels: int, plane: int, layer_norm: bool, layer_scale_init: float, drop_path: float
+        self, channels: int, plane: int, layer_norm: bool, layer_scale_init: float | None, drop_path: float
     ) -> None:
         super().__init__()
         self.plane = plane
@@ -246,8 +264,9 @@ class WaffleIron(nn.Module):
         depth: number of layers ``D_w`` (48 in the paper).
         width: feature width ``C_w`` (768 in the paper).
         grids: field of view and cells per axis.
-        layer_norm: LayerNorm over channels instead of BatchNorm1d in the layers.
-        layer_scale_init: initial LayerScale value.
+        layer_norm: LayerNorm over channels instead of BatchNorm1d in the layers (ScaLR's WI-48-768).
+        layer_scale_init: initial LayerScale value, or ``None`` for the official ``U(-1, 1)`` draw
+            (:class:`LayerScale`).
         drop_path: maximum stochastic-depth rate, linearly increasing with depth.
 
     Call :meth:`forward` for the whole backbone, or :meth:`prepare` / :meth:`embed` /
@@ -261,7 +280,7 @@ class WaffleIron(nn.Module):
         width: int = 768,
         grids: WaffleIronGrids | None = None,
         layer_norm: bool = False,
-        layer_scale_init: float = 1e-5,
+        layer_scale_init: float | None = 1e-5,
         drop_path: float = 0.0,
     ) -> None:
         super().__init__()

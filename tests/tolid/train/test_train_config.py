@@ -8,6 +8,7 @@ import pytest
 import torch
 
 from tolid.models import TolidModel, count_parameters
+from tolid.models.waffleiron import ChannelNorm
 from tolid.train import load_config, warmup_cosine
 from tolid.train.config import apply_overrides, config_diff
 from tolid.train.pretrain import FROZEN_IN_PRETRAINING, param_groups
@@ -36,6 +37,10 @@ def test_paper_preset_is_the_paper_setting() -> None:
         model = TolidModel(m)
     n = count_parameters(model)
     assert 140e6 < n < 160e6, n  # WI-48-768 (~60 M) + ViT-B/14 (~86 M) + Frustum modules
+    # ScaLR's WI-48-768: LayerNorm in every SpatialMix / ChannelMix, LayerScale as the official WaffleIron
+    assert m.wi_layer_norm and m.wi_layer_scale_init is None
+    norms = [mod for layer in model.backbone.layers for mod in (layer.spatial.norm, layer.channel.norm)]
+    assert len(norms) == 96 and all(isinstance(x, ChannelNorm) for x in norms)
 
 
 def test_tiny_preset_and_overrides() -> None:
