@@ -1,4 +1,4 @@
-"""The coupled TOLiD model (tiny configuration): stage schedule, gradients, layouts, finetuning, sizes."""
+"""The coupled TOLiD model (tiny configuration): stage schedule, gradients, layouts, sizes."""
 
 from __future__ import annotations
 
@@ -64,7 +64,6 @@ def test_forward_shapes_and_stage_schedule() -> None:
     assert out.mask.shape == (V, P) and out.mask.any() and not out.mask.all()
     assert torch.equal(out.mask, index.mask)
     assert out.point_feats.shape == (2, 32, 120)
-    assert out.logits is None and out.lifted is None
     assert isinstance(model.inject[0], FrustumAttention)
 
 
@@ -124,24 +123,6 @@ def test_concatenated_points_equal_batched() -> None:
     torch.testing.assert_close(out_cat.cls_proj, out.cls_proj, atol=1e-4, rtol=1e-4)
 
 
-@pytest.mark.parametrize("lift", ["masked", "naive"])
-def test_finetuning_head_on_lifted_tokens(lift: str) -> None:
-    cfg = TolidConfig.tiny(num_classes=7, lift=lift)
-    model = TolidModel(cfg).train()
-    feats, coords, knn, index, grid_xy = make_batch(cfg)
-    out = model(feats, coords, knn, index, grid_xy=grid_xy)
-    assert out.logits is not None and out.lifted is not None and out.seen is not None
-    assert out.logits.shape == (2, 7, 120) and out.lifted.shape == (240, 32)
-    assert torch.equal(out.seen, torch.bincount(index.point_idx, minlength=240) > 0)
-    assert torch.equal(out.lifted[~out.seen], torch.zeros_like(out.lifted[~out.seen]))
-    labels = torch.randint(0, 7, (2, 120))
-    torch.nn.functional.cross_entropy(out.logits, labels).backward()
-    assert model.seg_head is not None
-    assert all(p.grad is not None and p.grad.abs().sum() > 0 for p in model.seg_head.parameters())
-    assert model.backbone.embedding.point.weight.grad.abs().sum() > 0
-    assert model.student.blocks[0].attn.qkv.weight.grad.abs().sum() > 0
-
-
 def test_teacher_is_frozen_and_deterministic_init() -> None:
     cfg = TolidConfig.tiny()
     teacher = build_teacher(cfg).train()
@@ -155,7 +136,7 @@ def test_teacher_is_frozen_and_deterministic_init() -> None:
 
 
 def test_config_round_trip() -> None:
-    cfg = TolidConfig.tiny(num_classes=3)
+    cfg = TolidConfig.tiny(lift="naive")
     data = cfg.to_dict()
     assert data["grids"] == {"fov_min": (-8.0, -8.0, -2.0), "fov_max": (8.0, 8.0, 2.0), "grid": (16, 16, 4)}
     data["grids"] = {k: list(v) for k, v in data["grids"].items()}  # as YAML gives it

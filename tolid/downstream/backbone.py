@@ -71,7 +71,7 @@ class Backbone:
     """A coupled model to deploy: the model (no segmentation head), its geometry and provenance.
 
     Attributes:
-        model: :class:`TolidModel` with ``num_classes=None`` (weights loaded, on the CPU).
+        model: :class:`TolidModel` (weights loaded, on the CPU).
         geometry: the data geometry of its pretraining.
         pretrained: whether weights came from a run (False: seeded random initialisation).
         source: run folder and checkpoint, or ``"random-init (<preset>)"``.
@@ -87,7 +87,7 @@ class Backbone:
 
 def _with_model_overrides(cfg: TolidConfig, deep_op: str | None, lift: str | None) -> TolidConfig:
     # Weights come from the run (or the seeded initialisation): never re-read the DINOv2 files.
-    changes: dict[str, Any] = {"num_classes": None, "student_checkpoint": None, "teacher_checkpoint": None}
+    changes: dict[str, Any] = {"student_checkpoint": None, "teacher_checkpoint": None}
     if deep_op is not None:
         changes["deep_op"] = deep_op
     if lift is not None:
@@ -148,6 +148,7 @@ def load_backbone(
         model = TolidModel(mcfg)
     finally:
         vit_log.setLevel(level)
+    # runs saved before the coupled model lost its (never used) segmentation head may still hold it
     weights = {k: v for k, v in state["model"].items() if not k.startswith("seg_head.")}
     ckpt.check_state_dict(model, weights, f"checkpoint {path}")
     model.load_state_dict(weights)

@@ -27,7 +27,7 @@ class DeploymentModel(nn.Module):
     """Per-point features ``[f_i || r_i]`` of a collated LiDAR-only batch.
 
     Args:
-        tolid: the coupled model (its ``seg_head`` and ``projector`` are not used).
+        tolid: the coupled model (its ``projector`` is not used).
         lift: ``"masked"`` (Eq. 11) or ``"naive"`` bilinear sampling of the token grids.
         frozen: no gradients and eval mode for the coupled model (linear probing, adaptation).
     """

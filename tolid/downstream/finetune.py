@@ -22,7 +22,7 @@ from .splits import choose_split, load_split, parse_fraction, save_split
 
 __all__ = ["run_finetune", "labelled_split"]
 
-UNUSED_IN_DEPLOYMENT = ("student.mask_token", "student.patch_embed.", "projector.", "seg_head.")
+UNUSED_IN_DEPLOYMENT = ("student.mask_token", "student.patch_embed.", "projector.")
 """Parameters the deployment model never uses (kept frozen so that no optimiser state is wasted)."""
 
 

@@ -10,8 +10,8 @@ With ``J`` stages, ``D_w`` backbone layers and ``D_S`` student blocks, stage ``j
 
 So in the paper configuration (WI-48-768, ViT-B/14, ``J = 3``) FA sits before blocks 4 and 8 ("every 4th
 ViT layer") and every backbone layer feeds the ViT. The final-norm student tokens are projected by
-``psi`` to the teacher width; for finetuning they are lifted to the points (Eq. 11) and concatenated with
-the last backbone features for the segmentation head.
+``psi`` to the teacher width. Downstream, :class:`tolid.downstream.deploy.DeploymentModel` lifts them to
+the points (Eq. 11) and concatenates them with the last backbone features for its segmentation head.
 
 Points are flat rows ``b * N + n`` of the ``(B, C_w, N)`` backbone output (or the ``N`` concatenated
 points when ``sample_idx`` is used); views are flat over the batch (``V`` = all views of all samples),
@@ -27,8 +27,7 @@ import torch
 from torch import Tensor, nn
 
 from .frustum import FrustumAttention, FrustumIndex, FrustumPooling, FrustumPoolingInject
-from .heads import Projector, SegHead
-from .lifting import lift_to_points
+from .heads import Projector
 from .vit import VIT_CONFIGS, DinoVisionTransformer, build_vit, normalize_images
 from .waffleiron import WaffleIron, WaffleIronGrids
 
@@ -44,8 +43,8 @@ class TolidConfig:
     ``wi_drop_path``; ``knn_k`` is the neighbourhood size the
     data pipeline must use for the kNN indices. Student/teacher: ViT names of
     :func:`~tolid.models.vit.build_vit` and optional checkpoint paths. Coupling: ``num_stages`` (``J``),
-    ``deep_op`` (``"fa"`` or ``"fp"`` for the ablation), ``fa_heads`` (``n_h``). Finetuning:
-    ``num_classes`` (``None``: no segmentation head) and ``lift`` (``"masked"``, Eq. 11, or ``"naive"``).
+    ``deep_op`` (``"fa"`` or ``"fp"`` for the ablation), ``fa_heads`` (``n_h``). Downstream: ``lift``
+    (``"masked"``, Eq. 11, or ``"naive"``), the lifting the deployment model uses by default.
     ``img_size`` is the side of the (square) model input image; the token grid is ``img_size // 14``.
     """
 
@@ -64,7 +63,6 @@ class TolidConfig:
     num_stages: int = 3
     deep_op: str = "fa"
     fa_heads: int = 12
-    num_classes: int | None = None
     lift: str = "masked"
     img_size: int = 518
     seed: int = 0
@@ -160,9 +158,6 @@ class TolidOutput:
         patch_proj: ``(V, P, C_T)`` ``psi(z_t^S)``.
         mask: ``(V, P)`` bool occupancy ``M``.
         point_feats: ``(B, C_w, N)`` backbone features after the last layer ``f_i``.
-        lifted: ``(B*N, C_S)`` cross-view mean of the lifted tokens ``r_i`` (finetuning only).
-        seen: ``(B*N,)`` bool, the point is seen by at least one view (finetuning only).
-        logits: ``(B, num_classes, N)`` ``SegHead([f_i || r_i])`` (finetuning only).
     """
 
     cls: Tensor
@@ -171,21 +166,17 @@ class TolidOutput:
     patch_proj: Tensor
     mask: Tensor
     point_feats: Tensor
-    lifted: Tensor | None = None
-    seen: Tensor | None = None
-    logits: Tensor | None = None
 
 
 class TolidModel(nn.Module):
-    """``L_theta`` + Frustum modules + ``G_phi`` + ``psi`` (+ the segmentation head when
-    ``cfg.num_classes`` is set). The teacher is separate (:func:`build_teacher`).
+    """``L_theta`` + Frustum modules + ``G_phi`` + ``psi``. The teacher is separate
+    (:func:`build_teacher`); the downstream heads live in :mod:`tolid.downstream.deploy`.
 
     Submodules: ``backbone`` (:class:`WaffleIron`), ``student`` (:class:`DinoVisionTransformer`),
     ``pool`` (:class:`FrustumPooling`), ``inject`` (``J - 1`` :class:`FrustumAttention` or
-    :class:`FrustumPoolingInject`), ``projector`` (:class:`Projector`), ``seg_head`` (:class:`SegHead` on
-    ``C_w + C_S`` channels, or ``None``). The student's ``patch_embed`` and ``mask_token`` are unused and
-    frozen (``requires_grad=False``); every other parameter receives a gradient from the distillation loss
-    (the segmentation head only when ``grid_xy`` is passed).
+    :class:`FrustumPoolingInject`), ``projector`` (:class:`Projector`). The student's ``patch_embed`` and
+    ``mask_token`` are unused and frozen (``requires_grad=False``); every other parameter receives a
+    gradient from the distillation loss.
     """
 
     def __init__(self, cfg: TolidConfig) -> None:
@@ -208,7 +199,6 @@ class TolidModel(nn.Module):
             ]
             self.inject = nn.ModuleList(deep)
             self.projector = Projector(c_s, cfg.teacher_dim)
-            self.seg_head = SegHead(c_w + c_s, cfg.num_classes) if cfg.num_classes else None
         self.student: DinoVisionTransformer = build_vit(
             cfg.student, cfg.student_checkpoint, seed=cfg.seed + 1
         )
@@ -224,7 +214,6 @@ class TolidModel(nn.Module):
         knn: Tensor,
         index: FrustumIndex,
         sample_idx: Tensor | None = None,
-        grid_xy: Tensor | None = None,
     ) -> TolidOutput:
         """Run the coupled model.
 
@@ -234,9 +223,6 @@ class TolidModel(nn.Module):
             knn: ``(B, N, k)`` sample-local neighbour indices (``k = cfg.knn_k``).
             index: incidences between the ``B*N`` flat points and the ``V`` views, grid ``index.grid_hw``.
             sample_idx: ``(N,)`` sample of each point when ``B == 1`` holds concatenated samples.
-            grid_xy: ``(I, 2)`` token-grid coordinates of the incidences
-                (:func:`~tolid.models.lifting.grid_coords_from_uv`); with a segmentation head it triggers
-                the lifting and the logits.
         """
         cfg = self.cfg
         J = cfg.num_stages
@@ -260,7 +246,7 @@ class TolidModel(nn.Module):
             seq = self.student.forward_blocks(seq, j * vit_step, (j + 1) * vit_step)
         assert seq is not None and mask is not None
         tokens = self.student.split_tokens(seq)
-        out = TolidOutput(
+        return TolidOutput(
             cls=tokens["cls"],
             patches=tokens["patches"],
             cls_proj=self.projector(tokens["cls"]),
@@ -268,15 +254,6 @@ class TolidModel(nn.Module):
             mask=mask,
             point_feats=x,
         )
-        if self.seg_head is not None and grid_xy is not None:
-            lifted, seen = lift_to_points(
-                tokens["patches"], mask, index.grid_hw, index.point_idx, index.view_idx, grid_xy,
-                B * N, masked=cfg.lift == "masked",
-            )  # fmt: skip
-            out.lifted, out.seen = lifted, seen
-            r_cf = lifted.view(B, N, -1).permute(0, 2, 1)  # (B, C_S, N)
-            out.logits = self.seg_head(torch.cat([x, r_cf], dim=1))
-        return out
 
 
 class Teacher(nn.Module):

@@ -165,6 +165,8 @@ def model_config_from_dict(data: dict[str, Any]) -> TolidConfig:
     """``{preset, **TolidConfig fields}`` -> a validated :class:`TolidConfig` (UserError on problems)."""
     data = dict(data)
     preset = data.pop(MODEL_PRESET_KEY, "paper")
+    if "num_classes" in data and data["num_classes"] is None:
+        data.pop("num_classes")  # runs saved while TolidConfig still had the (never used) field
     if preset not in PRESETS:
         raise UserError(f"model.preset {preset!r} is not one of {', '.join(PRESETS)}")
     unknown = sorted(set(data) - set(_MODEL_FIELDS))

@@ -98,3 +98,14 @@ def test_param_groups_and_frozen_parameters() -> None:
     everything = {names[id(p)] for g in (decay, no_decay) for p in g["params"]}
     assert "student.mask_token" not in everything and "student.patch_embed.proj.weight" not in everything
     assert len(everything) == sum(p.requires_grad for p in model.parameters())
+
+
+def test_runs_saved_with_the_removed_num_classes_field_still_load() -> None:
+    """The coupled model lost its never-used segmentation head; old run configs hold ``num_classes: null``."""
+    from tolid.train.config import model_config_from_dict
+
+    cfg = model_config_from_dict({"preset": "tiny", "num_classes": None})
+    assert cfg == model_config_from_dict({"preset": "tiny"})
+    assert not hasattr(TolidModel(cfg), "seg_head")
+    with pytest.raises(UserError, match="num_classes"):
+        model_config_from_dict({"preset": "tiny", "num_classes": 16})
