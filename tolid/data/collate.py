@@ -4,7 +4,8 @@ views are flat over the batch, and the incidences refer to the concatenated poin
 Shapes (``N`` points of all samples, ``k`` neighbours, ``V`` views, ``I`` incidences, ``S`` image side):
 ``feats (1, C_in, N)``, ``coords (1, N, 3)`` metres (augmented LiDAR frame), ``knn (1, N, k)`` indices into
 the concatenation, ``sample_idx (N,)``, ``point_idx / view_idx / patch_idx (I,)``, ``uv (I, 2)`` pixels of
-the ``S x S`` image, ``images (V, 3, S, S)`` uint8 (or None), ``view_sample (V,)``.
+the ``S x S`` image, ``images (V, 3, S, S)`` uint8 (or None), ``oracle (V, 2, S, S)`` int32 simulator class
+and instance ids of the crops (or None), ``view_sample (V,)``.
 """
 
 from __future__ import annotations
@@ -40,6 +41,7 @@ class Batch:
     labels: Tensor | None
     grid_hw: tuple[int, int]
     meta: list[dict[str, Any]] = field(default_factory=list)
+    oracle: Tensor | None = None
 
     @property
     def num_samples(self) -> int:
@@ -84,7 +86,7 @@ class Batch:
 def collate(items: list[dict[str, Any]], grid_hw: tuple[int, int]) -> Batch:
     """Concatenate dataset items (:class:`~tolid.data.dataset.CorpusDataset` outputs)."""
     feats, coords, knn, sidx, labels = [], [], [], [], []
-    pidx, vidx, patch, uv, vsample, images = [], [], [], [], [], []
+    pidx, vidx, patch, uv, vsample, images, oracle = [], [], [], [], [], [], []
     offsets = [0]
     meta = []
     v = 0
@@ -103,6 +105,7 @@ def collate(items: list[dict[str, Any]], grid_hw: tuple[int, int]) -> Batch:
             uv.append(view.uv)
             vsample.append(s)
             images.append(view.image)
+            oracle.append(view.oracle)
             v += 1
         offsets.append(off + n)
         meta.append({
@@ -116,6 +119,7 @@ def collate(items: list[dict[str, Any]], grid_hw: tuple[int, int]) -> Batch:
     t = torch.from_numpy
     have_images = all(im is not None for im in images) and images
     have_labels = all(lab is not None for lab in labels)
+    have_oracle = all(o is not None for o in oracle) and oracle
     return Batch(
         feats=t(np.concatenate(feats)).T.unsqueeze(0).contiguous(),
         coords=t(np.concatenate(coords)).unsqueeze(0),
@@ -131,6 +135,7 @@ def collate(items: list[dict[str, Any]], grid_hw: tuple[int, int]) -> Batch:
         labels=t(np.concatenate(labels).astype(np.int64)) if have_labels else None,
         grid_hw=grid_hw,
         meta=meta,
+        oracle=t(np.stack(oracle)) if have_oracle else None,
     )
 
 

@@ -26,11 +26,12 @@ import torch
 from tolid.models.waffleiron import knn_indices
 from tolid_sim.classes import label_map
 from tolid_sim.errors import UserError
+from tolid_sim.formats.nuscenes import sim_image_path
 
 from .augment import AugmentParams, apply_augmentation, camera_from_augmented, sample_augmentation
-from .calib import FixedRig, camera_views
+from .calib import FixedRig, ViewCalib, camera_views
 from .corpus import DEFAULT_CLASS_SET, CorpusSpec, intensity_stats, make_rig, open_checked
-from .pairing import PairedView, load_crop, pair_view
+from .pairing import PairedView, load_crop, load_label_crop, pair_view
 from .voxel import nearest_point_cap, voxelize
 
 __all__ = ["PipelineConfig", "CorpusDataset", "MixedDataset", "Key", "open_datasets"]
@@ -55,6 +56,8 @@ class PipelineConfig:
         min_visible: a view needs at least this many visible points to be drawn.
         views: ``"one"`` (one random view, pretraining) or ``"all"``.
         load_images: load and crop the images (the student alone needs only the incidences).
+        load_oracle: also load the simulator's class and instance images of each loaded crop
+            (``PairedView.oracle``, the oracle teacher's input; nuScenes-layout sim corpora only).
         augment: augmentation parameters, None for none (evaluation).
         random_voxel: keep a random point per voxel (else the first one).
         min_points: fewer voxelised points than this and the sample is replaced.
@@ -72,6 +75,7 @@ class PipelineConfig:
     min_visible: int = 1
     views: str = "one"
     load_images: bool = True
+    load_oracle: bool = False
     augment: AugmentParams | None = field(default_factory=AugmentParams)
     random_voxel: bool = True
     min_points: int = 32
@@ -169,16 +173,31 @@ class CorpusDataset:
             )  # fmt: skip
 
         if cfg.views == "all":
-            out = [pair(c, cfg.load_images) for c in calibs]
-            kept = [v for v in out if v is not None]
+            kept = []
+            for c in calibs:
+                view = pair(c, cfg.load_images)
+                if view is not None:
+                    self._attach_oracle(view, c)
+                    kept.append(view)
             return kept or None
         for j in rng.permutation(len(calibs)):
             view = pair(calibs[int(j)], False)
             if view is not None and len(view.point_idx) >= cfg.min_visible:
                 if cfg.load_images:
                     view.image = load_crop(calibs[int(j)], view.box, cfg.img_size)
+                    self._attach_oracle(view, calibs[int(j)])
                 return [view]
         return None
+
+    def _attach_oracle(self, view: PairedView, calib: ViewCalib) -> None:
+        """Attach the crop's simulator class and instance ids to ``view`` when the pipeline asks for them."""
+        cfg = self.pipeline
+        if cfg.load_oracle and cfg.load_images and calib.image_path is not None:
+            maps = [
+                load_label_crop(sim_image_path(calib.image_path, kind), calib, view.box, cfg.img_size)
+                for kind in ("class", "instance")
+            ]
+            view.oracle = np.stack(maps)
 
 
 class MixedDataset(torch.utils.data.Dataset):

@@ -12,6 +12,7 @@ incidence list always agree.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -23,7 +24,15 @@ from tolid_sim.geometry import project_points
 
 from .calib import ViewCalib
 
-__all__ = ["CROP_MODES", "PairedView", "crop_box", "crop_intrinsics", "load_crop", "pair_view"]
+__all__ = [
+    "CROP_MODES",
+    "PairedView",
+    "crop_box",
+    "crop_intrinsics",
+    "load_crop",
+    "load_label_crop",
+    "pair_view",
+]
 
 CROP_MODES = ("tight", "square", "full")
 
@@ -112,6 +121,25 @@ def load_crop(calib: ViewCalib, box: tuple[int, int, int, int], out_size: int) -
     return np.ascontiguousarray(np.asarray(out, dtype=np.uint8).transpose(2, 0, 1))
 
 
+def load_label_crop(
+    path: Path, calib: ViewCalib, box: tuple[int, int, int, int], out_size: int
+) -> np.ndarray:
+    """A label image (class or instance ids, any integer PNG) of the view, resized to ``calib.size`` first if
+    stored at another size, cropped to ``box`` and resized to ``(S, S)`` int32 by nearest neighbour (the
+    same pixel edges as :func:`load_crop`, so label pixel ``(r, c)`` lies under image pixel ``(r, c)``)."""
+    c0, r0, c1, r1 = box
+    try:
+        with Image.open(path) as im:
+            ids = im.convert("I")
+    except (OSError, ValueError) as err:
+        raise UserError(f"{path}: cannot read label image ({err})") from None
+    if ids.size != tuple(calib.size):
+        ids = ids.resize(tuple(calib.size), Image.NEAREST)
+    edges = (float(c0), float(r0), float(c1 + 1), float(r1 + 1))
+    out = ids.resize((out_size, out_size), Image.NEAREST, box=edges)
+    return np.ascontiguousarray(np.asarray(out, dtype=np.int32))
+
+
 @dataclass
 class PairedView:
     """A camera view paired with the points, in the ``S x S`` model image.
@@ -125,6 +153,8 @@ class PairedView:
         uv: ``(I, 2)`` float32 pixel coordinates in the crop.
         patch_idx: ``(I,)`` int64 flat patch ``row * w + col`` of each incidence.
         image: ``(3, S, S)`` uint8 RGB, or None when not loaded.
+        oracle: ``(2, S, S)`` int32 simulator class and instance ids of the crop (the oracle teacher's
+            input, :mod:`tolid.models.oracle`), or None when not loaded.
     """
 
     channel: str
@@ -135,6 +165,7 @@ class PairedView:
     uv: np.ndarray
     patch_idx: np.ndarray
     image: np.ndarray | None = None
+    oracle: np.ndarray | None = None
 
 
 def pair_view(

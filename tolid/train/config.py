@@ -94,6 +94,8 @@ class PretrainConfig(_Strict):
     (checkpointing) without changing the schedules, e.g. to split a run into jobs. The learning rate warms up
     linearly over ``warmup_frac`` of the steps to ``lr``, then follows a cosine to ``min_lr``.
     ``precision``: ``auto`` = bf16 autocast on a GPU that supports it (else fp16), fp32 on CPU.
+    ``teacher_kind``: ``dinov2`` (``model.teacher_checkpoint``), ``oracle`` (simulator labels), ``random``,
+    or ``auto`` (resolved when the run starts, :func:`tolid.train.teachers.resolve_teacher_kind`).
     """
 
     name: str = "custom"
@@ -121,6 +123,7 @@ class PretrainConfig(_Strict):
     log_every: int = Field(10, ge=1)
     progress: bool = True
     threads: int | None = Field(None, ge=1)
+    teacher_kind: Literal["auto", "dinov2", "oracle", "random"] = "auto"
 
     # -- derived --------------------------------------------------------------------------------
     def tolid_config(self) -> TolidConfig:
@@ -138,7 +141,8 @@ class PretrainConfig(_Strict):
         return PipelineConfig(
             voxel_size=d.voxel_size, max_points=d.max_points, knn_k=m.knn_k, img_size=m.img_size,
             patch_size=VIT_CONFIGS[m.student].patch_size, min_depth=d.min_depth, crop=d.crop,
-            min_crop=d.min_crop, min_visible=d.min_visible, views="one", load_images=True, augment=aug,
+            min_crop=d.min_crop, min_visible=d.min_visible, views="one", load_images=True,
+            load_oracle=self.teacher_kind == "oracle", augment=aug,
             random_voxel=training, min_points=d.min_points, max_retries=d.max_retries,
         )  # fmt: skip
 

@@ -33,14 +33,16 @@ from torch.utils.data import DataLoader
 
 from tolid.data import Batch, Collator, MixedBatchSampler, MixedDataset, open_datasets
 from tolid.losses import TeacherStandardizer, distillation_loss
-from tolid.models import Teacher, TolidConfig, TolidModel, build_teacher, count_parameters
+from tolid.models import TolidConfig, TolidModel, count_parameters
 from tolid_sim.errors import UserError
+from tolid_sim.formats.nuscenes import sim_image_path
 
 from . import checkpoint as ckpt
 from .config import RESUME_MUTABLE, PretrainConfig, config_diff, validate_config
 from .ddp import DistEnv, all_reduce_mean, init_distributed, shutdown_distributed
 from .runlog import JsonlLog, attach_file_log, plot_loss_curve, read_jsonl, write_config, write_run_record
 from .schedule import make_scheduler
+from .teachers import make_teacher, parse_teacher, resolve_teacher_kind, teacher_features, teacher_label
 
 __all__ = [
     "Pretrainer",
@@ -92,27 +94,26 @@ def param_groups(model: nn.Module, weight_decay: float) -> list[dict[str, Any]]:
     return [{"params": decay, "weight_decay": weight_decay}, {"params": no_decay, "weight_decay": 0.0}]
 
 
-def build_models(mcfg: TolidConfig) -> tuple[TolidModel, Teacher, list[str]]:
-    """The student-side model and the frozen teacher; checkpoint problems become UserErrors. Returns the
-    warnings to record (random initialisations)."""
+def build_models(mcfg: TolidConfig, teacher_kind: str = "auto") -> tuple[TolidModel, nn.Module, list[str]]:
+    """The student-side model and the frozen teacher (:func:`~tolid.train.teachers.make_teacher`, ``auto``
+    resolved as for the ``tiny`` model); checkpoint problems become UserErrors. Returns the warnings to
+    record (random initialisations)."""
+    kind = resolve_teacher_kind(teacher_kind, mcfg, "tiny")
     notes = []
     for role, name, path in (("student", mcfg.student, mcfg.student_checkpoint),
                              ("teacher", mcfg.teacher, mcfg.teacher_checkpoint)):  # fmt: skip
-        if path is None:
+        if path is not None and not Path(path).is_file():
+            raise UserError(f"--{role} {path}: checkpoint file not found")
+        if path is None and (role == "student" or kind == "random"):
             notes.append(
                 f"{role} {name}: no DINOv2 checkpoint given (--{role} PATH.pth); using a seeded random "
                 f"initialisation of the same architecture"
             )
-        elif not Path(path).is_file():
-            raise UserError(f"--{role} {path}: checkpoint file not found")
     try:
         model = TolidModel(mcfg)
     except (ValueError, FileNotFoundError) as err:
         raise UserError(f"student checkpoint: {err}") from None
-    try:
-        teacher = build_teacher(mcfg)
-    except (ValueError, FileNotFoundError) as err:
-        raise UserError(f"teacher checkpoint: {err}") from None
+    teacher = make_teacher(kind, mcfg)
     for name, p in model.named_parameters():
         if name.startswith(FROZEN_IN_PRETRAINING):
             p.requires_grad_(False)
@@ -125,6 +126,9 @@ def build_data(
     """Open the corpora (checked) and the rank's batch sampler."""
     specs = cfg.corpus_specs()
     dataset = open_datasets(specs, cfg.pipeline(training=True), intensity, cfg.data.intensity_stat_samples)
+    if cfg.teacher_kind == "oracle":
+        for corpus in dataset.corpora:
+            check_oracle_corpus(corpus.spec.root, corpus.reader)
     if cfg.batch_size % env.world_size:
         raise UserError(f"batch_size {cfg.batch_size} is not divisible by the {env.world_size} processes")
     sampler = MixedBatchSampler(
@@ -164,7 +168,7 @@ class Pretrainer:
     """
 
     def __init__(
-        self, cfg: PretrainConfig, model: TolidModel, teacher: Teacher, env: DistEnv, total_steps: int
+        self, cfg: PretrainConfig, model: TolidModel, teacher: nn.Module, env: DistEnv, total_steps: int
     ):
         dev = env.device
         self.cfg, self.env, self.total_steps = cfg, env, int(total_steps)
@@ -199,13 +203,12 @@ class Pretrainer:
         torch.manual_seed(step_seed(self.cfg.seed, self.env.rank, self.step))
         batch = batch.to(dev, non_blocking=True)
         index = batch.frustum_index()
-        images = batch.images_float()
         self.net.train()
         self.standardizer.train()
         amp = self.amp_dtype is not None
         with torch.autocast(dev.type, dtype=self.amp_dtype or torch.float32, enabled=amp):
             with torch.no_grad():
-                t_cls, t_patches = self.teacher(images)
+                t_cls, t_patches = teacher_features(self.teacher, batch)
             out = self.net(batch.feats, batch.coords, batch.knn, index, sample_idx=batch.sample_idx)
         momentum = self.standardizer.momentum()
         t_cls, t_patches = self.standardizer(t_cls.float(), t_patches.float())
@@ -260,12 +263,32 @@ class PretrainResult:
 
 
 def _with_checkpoints(cfg: PretrainConfig, teacher: str | None, student: str | None) -> PretrainConfig:
+    """``cfg`` with the ``--teacher`` / ``--student`` choices applied and ``teacher_kind`` resolved."""
     model = dict(cfg.model)
-    if teacher is not None:
-        model["teacher_checkpoint"] = str(teacher)
+    kind, teacher_path = parse_teacher(teacher)
+    raw = cfg.model_dump(mode="json")
+    if kind is not None:
+        raw["teacher_kind"] = kind
+    if teacher_path is not None:
+        model["teacher_checkpoint"] = teacher_path
     if student is not None:
         model["student_checkpoint"] = str(student)
-    return validate_config({**cfg.model_dump(mode="json"), "model": model})
+    cfg = validate_config({**raw, "model": model})
+    resolved = resolve_teacher_kind(cfg.teacher_kind, cfg.tolid_config(), str(model.get("preset", "paper")))
+    return validate_config({**raw, "model": model, "teacher_kind": resolved})
+
+
+def check_oracle_corpus(root: str | Path, reader) -> None:
+    """Refuse (one line) a corpus without the simulator's class and instance images the oracle reads."""
+    sample = reader.sample(0, load_points=False) if len(reader) else None
+    cams = [] if sample is None else [c for c in sample.cameras if c.image_path is not None]
+    paths = [sim_image_path(c.image_path, k) for c in cams[:1] for k in ("class", "instance")]
+    if not paths or not all(p.is_file() for p in paths):
+        raise UserError(
+            f"--teacher oracle: {root} has no simulator label images (sim/<CH>/<stem>_class.png and "
+            "_instance.png); the oracle reads them, so it works on nuScenes-layout corpora generated by "
+            "tolid-sim only: use a DINOv2 checkpoint (--teacher PATH.pth) for real data"
+        )
 
 
 def pretrain(
@@ -312,7 +335,8 @@ def pretrain(
     total = cfg.max_steps or cfg.epochs * spe
     stop = min(total, cfg.stop_at) if cfg.stop_at else total
     mcfg = cfg.tolid_config()
-    model, teacher_model, notes = build_models(mcfg)
+    model, teacher_model, notes = build_models(mcfg, cfg.teacher_kind)
+    teacher_name = teacher_label(cfg.teacher_kind, mcfg)
     trainer = Pretrainer(cfg, model, teacher_model, env, total)
     if state is not None:
         trainer.load_state_dict(state, f"checkpoint {latest}")
@@ -325,6 +349,7 @@ def pretrain(
         write_config(run_dir, cfg.resolved())
         for w in notes:
             log.warning(w)
+        log.info("teacher: %s", teacher_name)
         record = {
             "command": sys.argv, "started": datetime.now(UTC).isoformat(timespec="seconds"),
             "resumed_from_step": trainer.step if state is not None else None,
@@ -335,7 +360,7 @@ def pretrain(
                            "model": count_parameters(trainer.model),
                            "teacher": count_parameters(trainer.teacher)},
             "frozen": [n for n, p in trainer.model.named_parameters() if not p.requires_grad],
-            "corpora": dataset.describe(), "warnings": notes,
+            "corpora": dataset.describe(), "warnings": notes, "teacher": teacher_name,
         }  # fmt: skip
         write_run_record(run_dir, record)
         if state is not None:

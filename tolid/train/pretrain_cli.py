@@ -1,7 +1,11 @@
 """``tolid pretrain``: TOLiD pretraining on sim and real corpora (one process, or many under torchrun).
 
 tolid pretrain --config tiny|paper|PATH --data nuscenes:DIR --data semantickitti:DIR ... --out RUN
-               [--teacher PATH.pth] [--student PATH.pth] [--resume] [key=value overrides]
+               [--teacher PATH.pth|oracle|random] [--student PATH.pth] [--resume] [key=value overrides]
+
+``--teacher``: a DINOv2 checkpoint (the method), ``oracle`` (features from the simulator's class and instance
+images, generated corpora only) or ``random`` (a seeded random teacher, on purpose). ``--config paper``
+refuses to start without DINOv2 weights unless one of the last two is given.
 torchrun --nproc-per-node G -m tolid pretrain ...
 """
 
@@ -31,7 +35,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "'dominant' for a fixed dataset-level camera rig",
     )  # fmt: skip
     parser.add_argument("--out", required=True, metavar="RUN", help="run folder (checkpoints, logs, curves)")
-    parser.add_argument("--teacher", metavar="PATH.pth", help="DINOv2 checkpoint of the teacher")
+    parser.add_argument(
+        "--teacher", metavar="PATH.pth|oracle|random",
+        help="the teacher: a DINOv2 checkpoint, 'oracle' (simulator labels of generated corpora) or "
+        "'random' (seeded random ViT); default: the config's teacher_kind (auto: the checkpoint in the "
+        "config, else random for tiny models; --config paper refuses random weights it was not asked for)",
+    )  # fmt: skip
     parser.add_argument("--student", metavar="PATH.pth", help="DINOv2 checkpoint to initialise the student")
     parser.add_argument(
         "--resume", action="store_true", help="continue the run in --out from its last checkpoint"

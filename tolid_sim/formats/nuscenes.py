@@ -600,6 +600,19 @@ class NuScenesReader:
         )
 
 
+SIM_IMAGE_KINDS = ("depth", "class", "instance")
+
+
+def sim_image_path(image_path: Path, kind: str) -> Path:
+    """The simulator's ground-truth image ``<root>/sim/<CH>/<stem>_<kind>.png`` of the camera image
+    ``<root>/samples|sweeps/<CH>/<stem>.jpg`` (``kind`` one of :data:`SIM_IMAGE_KINDS`)."""
+    if kind not in SIM_IMAGE_KINDS:
+        raise ValueError(f"unknown sim image kind {kind!r}; expected one of {SIM_IMAGE_KINDS}")
+    image_path = Path(image_path)
+    stem = image_path.name.split(".")[0]
+    return image_path.parents[2] / "sim" / image_path.parent.name / f"{stem}_{kind}.png"
+
+
 def read_pcd_bin(path: Path) -> np.ndarray:
     """(N, 5) float32 (x, y, z, intensity, ring) of a nuScenes ``.pcd.bin``; clear error if corrupt."""
     try:
