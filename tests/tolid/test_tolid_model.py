@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 import torch
 
@@ -18,6 +19,7 @@ from tolid.models import (
     knn_indices_batched,
     patch_index_from_uv,
 )
+from tolid.models.vit import VIT_CONFIGS
 
 
 def make_batch(cfg: TolidConfig, b: int = 2, n: int = 120, views_per_sample: int = 2, seed: int = 0):
@@ -37,12 +39,13 @@ def make_batch(cfg: TolidConfig, b: int = 2, n: int = 120, views_per_sample: int
             # crowd one corner so some patches stay empty
             uvs.append(torch.rand(idx.numel(), 2, generator=g) * (side * 0.7) - 0.5)
     point_idx, view_idx, uv = torch.cat(pts), torch.cat(views), torch.cat(uvs)
-    patch, inside = patch_index_from_uv(uv, 14, cfg.grid_hw)
+    p = VIT_CONFIGS[cfg.student].patch_size
+    patch, inside = patch_index_from_uv(uv, p, cfg.grid_hw)
     assert inside.all()
     index = FrustumIndex.build(
         point_idx, view_idx, patch, b * views_per_sample, cfg.grid_hw, num_points=b * n
     )
-    return feats.permute(0, 2, 1).contiguous(), coords, knn, index, grid_coords_from_uv(uv, 14)
+    return feats.permute(0, 2, 1).contiguous(), coords, knn, index, grid_coords_from_uv(uv, p)
 
 
 def test_forward_shapes_and_stage_schedule() -> None:
@@ -158,3 +161,53 @@ def test_parameter_counts() -> None:
     assert count_parameters(paper.projector) == 768 * 1024 + 1024
     tiny = TolidModel(TolidConfig.tiny())
     assert count_parameters(tiny) < 200_000
+
+
+def test_dino_vits8_teacher_and_student_patch_8_end_to_end(tmp_path) -> None:
+    """The paper's DINO experiments: DINO ViT-S/8 teacher, a student of the same family (ViT-S/8). Patch 8
+    flows from the config through pairing (patch ids), collation, Frustum Pooling / Attention, the student's
+    pos-embed interpolation and the teacher's token grid; the distillation loss is finite."""
+    from tolid.data import collate, open_datasets
+    from tolid.data.corpus import CorpusSpec
+    from tolid.data.synthetic import write_synthetic_corpus
+    from tolid.downstream.backbone import Geometry
+    from tolid.train import load_config
+    from tolid_sim.errors import UserError
+
+    dino = [
+        "model.student=dino_vits8",
+        "model.teacher=dino_vits8",
+        "model.img_size=32",
+        "data.max_points=600",
+    ]
+    run = load_config("tiny", dino)
+    cfg = run.tolid_config()
+    assert cfg.grid_hw == (4, 4) and cfg.student_dim == cfg.teacher_dim == 384
+    pipe = run.pipeline()
+    assert (pipe.patch_size, pipe.img_size) == (8, 32) and Geometry.from_pretrain(run).patch_size == 8
+    with pytest.raises(UserError, match="patch"):
+        load_config("tiny", ["model.student=dino_vits8", "model.img_size=32"])  # vitm14 teacher: patch 14
+    root = write_synthetic_corpus(tmp_path / "ns", frames=1, cameras=2, columns=180)
+    data = open_datasets([CorpusSpec("nuscenes", str(root))], pipe)
+    item = data[(0, 0, 0)]
+    view = item["views"][0]
+    col_row = np.floor((view.uv + 0.5) / 8).astype(np.int64)
+    assert np.array_equal(view.patch_idx, col_row[:, 1] * 4 + col_row[:, 0]) and view.image.shape == (
+        3,
+        32,
+        32,
+    )
+    batch = collate([item], cfg.grid_hw)
+    model, teacher = TolidModel(cfg).train(), build_teacher(cfg)
+    assert not hasattr(model.student, "mask_token") and isinstance(
+        model.student.blocks[0].ls1, torch.nn.Identity
+    )
+    out = model(
+        batch.feats, batch.coords, batch.knn, batch.frustum_index(validate=True), sample_idx=batch.sample_idx
+    )
+    t_cls, t_patches = teacher(batch.images_float())
+    assert out.patches.shape == (1, 16, 384) and t_patches.shape == (1, 16, 384) and out.mask.any()
+    t_cls, t_patches = TeacherStandardizer(cfg.teacher_dim, 10)(t_cls, t_patches)
+    loss = distillation_loss(out.cls_proj, out.patch_proj, t_cls, t_patches, out.mask)
+    loss.total.backward()
+    assert torch.isfinite(loss.total) and model.backbone.embedding.point.weight.grad.abs().sum() > 0

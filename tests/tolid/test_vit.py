@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import logging
 import math
+import re
 from pathlib import Path
 
 import pytest
@@ -297,3 +298,115 @@ def test_normalize_images_and_seeded_init(caplog: pytest.LogCaptureFixture) -> N
         a.pos_embed, build_vit("vitt14").pos_embed
     )
     assert "random initialisation" in caplog.text
+
+
+# ------------------------------------------------------------------------------------------- DINO (v1)
+
+
+def dino_v1_layout(dim: int = 384, depth: int = 12, patch: int = 8, grid: int = 28) -> dict:
+    """Key -> shape of the official ``dino_deitsmall8_pretrain.pth`` (facebookresearch/dino
+    ``vision_transformer.vit_small(patch_size=8, num_classes=0)``): no LayerScale, registers or mask token,
+    ``pos_embed`` with the CLS position, ``norm`` at the end, no head."""
+    shapes: dict[str, tuple[int, ...]] = {
+        "cls_token": (1, 1, dim),
+        "pos_embed": (1, 1 + grid * grid, dim),
+        "patch_embed.proj.weight": (dim, 3, patch, patch),
+        "patch_embed.proj.bias": (dim,),
+        "norm.weight": (dim,),
+        "norm.bias": (dim,),
+    }
+    for i in range(depth):
+        b = f"blocks.{i}."
+        for name, shape in {
+            "norm1.weight": (dim,),
+            "norm1.bias": (dim,),
+            "attn.qkv.weight": (3 * dim, dim),
+            "attn.qkv.bias": (3 * dim,),
+            "attn.proj.weight": (dim, dim),
+            "attn.proj.bias": (dim,),
+            "norm2.weight": (dim,),
+            "norm2.bias": (dim,),
+            "mlp.fc1.weight": (4 * dim, dim),
+            "mlp.fc1.bias": (4 * dim,),
+            "mlp.fc2.weight": (dim, 4 * dim),
+            "mlp.fc2.bias": (dim,),
+        }.items():
+            shapes[b + name] = shape
+    return shapes
+
+
+def dino_v1_reference_cls(state: dict[str, torch.Tensor], images: torch.Tensor, heads: int) -> torch.Tensor:
+    """DINO v1 forward written from its published definition: patch conv, CLS, bicubic pos-embed
+    interpolation with the +0.1 offset, pre-norm blocks without LayerScale, final norm, CLS token."""
+    dim = state["cls_token"].shape[-1]
+    p = state["patch_embed.proj.weight"].shape[-1]
+    x = F.conv2d(images, state["patch_embed.proj.weight"], state["patch_embed.proj.bias"], stride=p)
+    h, w = x.shape[-2:]
+    x = torch.cat([state["cls_token"].expand(len(images), -1, -1), x.flatten(2).transpose(1, 2)], 1)
+    pos = state["pos_embed"]
+    m = int(math.sqrt(pos.shape[1] - 1))
+    grid = pos[:, 1:].reshape(1, m, m, dim).permute(0, 3, 1, 2)
+    grid = F.interpolate(grid, scale_factor=((h + 0.1) / m, (w + 0.1) / m), mode="bicubic")
+    x = x + torch.cat([pos[:, :1], grid.permute(0, 2, 3, 1).reshape(1, h * w, dim)], 1)
+    depth = 1 + max(int(k.split(".")[1]) for k in state if k.startswith("blocks."))
+
+    def ln(t: torch.Tensor, key: str) -> torch.Tensor:
+        return F.layer_norm(t, (dim,), state[key + ".weight"], state[key + ".bias"], eps=1e-6)
+
+    for i in range(depth):
+        b = f"blocks.{i}."
+        y = ln(x, b + "norm1")
+        qkv = F.linear(y, state[b + "attn.qkv.weight"], state[b + "attn.qkv.bias"])
+        q, k, v = qkv.view(len(x), -1, 3, heads, dim // heads).permute(2, 0, 3, 1, 4)
+        attn = ((q @ k.transpose(-2, -1)) * (dim // heads) ** -0.5).softmax(-1)
+        y = (attn @ v).transpose(1, 2).reshape(len(x), -1, dim)
+        x = x + F.linear(y, state[b + "attn.proj.weight"], state[b + "attn.proj.bias"])
+        y = F.gelu(F.linear(ln(x, b + "norm2"), state[b + "mlp.fc1.weight"], state[b + "mlp.fc1.bias"]))
+        x = x + F.linear(y, state[b + "mlp.fc2.weight"], state[b + "mlp.fc2.bias"])
+    return ln(x, "norm")[:, 0]
+
+
+def test_dino_vits8_layout_matches_the_official_checkpoint() -> None:
+    cfg = VIT_CONFIGS["dino_vits8"]
+    assert (cfg.embed_dim, cfg.depth, cfg.num_heads, cfg.patch_size, cfg.grid_size) == (384, 12, 6, 8, 28)
+    assert (cfg.interpolate_offset, cfg.interpolate_antialias, cfg.num_register_tokens) == (0.1, False, 0)
+    with torch.device("meta"):
+        model = build_vit("dino_vits8")
+    assert {k: tuple(v.shape) for k, v in model.state_dict().items()} == dino_v1_layout()
+    assert sum(p.numel() for p in model.parameters()) == 21_670_272  # DINO ViT-S/8
+
+
+def test_dino_vits8_checkpoint_loads_strictly_and_matches_the_reference(tmp_path: Path) -> None:
+    """A reduced-depth file in the official key layout (full width, patch 8, 28 x 28 positions) loads with
+    strict=True and the model computes what DINO's definition computes; a stray key is a one-line
+    UserError naming it."""
+    from tolid.models.vit import CheckpointMismatchError
+    from tolid_sim.errors import UserError
+
+    state = {k: 0.05 * v for k, v in random_checkpoint(dino_v1_layout(depth=2), seed=3).items()}
+    for k in state:
+        if k.endswith(("norm1.weight", "norm2.weight")) or k == "norm.weight":
+            state[k] = 1.0 + state[k]
+    path = tmp_path / "dino_deitsmall8_pretrain.pth"
+    torch.save(state, path)
+    model = build_vit("dino_vits8", checkpoint=path, depth=2)
+    for k, v in model.state_dict().items():
+        assert torch.equal(v, state[k]), k
+    images = normalize_images(torch.rand(2, 3, 24, 32, generator=torch.Generator().manual_seed(0)))
+    out = model.forward_features(images)
+    assert out["patches"].shape == (2, 3 * 4, 384) and out["registers"].shape == (2, 0, 384)
+    torch.testing.assert_close(out["cls"], dino_v1_reference_cls(state, images, 6), atol=1e-4, rtol=1e-4)
+
+    for extra in ("blocks.0.ls1.gamma", "mask_token"):  # DINOv2 keys have no place in a DINO v1 model
+        torch.save({**state, extra: torch.zeros(384)}, tmp_path / "bad.pth")
+        with pytest.raises(
+            UserError, match=rf"dino_vits8; unexpected keys \(1\): {re.escape(extra)}$"
+        ) as err:
+            build_vit("dino_vits8", checkpoint=tmp_path / "bad.pth", depth=2)
+        assert isinstance(err.value, CheckpointMismatchError) and "\n" not in str(err.value)
+    renamed = {("blocks.1.attn.qkv.w" if k == "blocks.1.attn.qkv.weight" else k): v for k, v in state.items()}
+    torch.save(renamed, tmp_path / "renamed.pth")
+    with pytest.raises(UserError, match=r"missing keys \(1\): blocks\.1\.attn\.qkv\.weight; unexpected"):
+        build_vit("dino_vits8", checkpoint=tmp_path / "renamed.pth", depth=2)
+    with pytest.raises(UserError, match=r"shape mismatches \(1\): pos_embed: checkpoint \(1, 785, 384\)"):
+        build_vit("dino_vits8", checkpoint=path, depth=2, img_size=448)

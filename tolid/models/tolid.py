@@ -45,7 +45,8 @@ class TolidConfig:
     :func:`~tolid.models.vit.build_vit` and optional checkpoint paths. Coupling: ``num_stages`` (``J``),
     ``deep_op`` (``"fa"`` or ``"fp"`` for the ablation), ``fa_heads`` (``n_h``). Downstream: ``lift``
     (``"masked"``, Eq. 11, or ``"naive"``), the lifting the deployment model uses by default.
-    ``img_size`` is the side of the (square) model input image; the token grid is ``img_size // 14``.
+    ``img_size`` is the side of the (square) model input image; the token grid is ``img_size // p`` with
+    ``p`` the student's patch size (14 for DINOv2; 8 for ``dino_vits8``, whose teacher must match).
     """
 
     in_channels: int = 5
@@ -139,6 +140,14 @@ class TolidConfig:
                 f"num_stages={self.num_stages} must divide the backbone depth {self.wi_depth} and the "
                 f"student depth {depth}"
             )
+        patch, teacher_patch = VIT_CONFIGS[self.student].patch_size, VIT_CONFIGS[self.teacher].patch_size
+        if patch != teacher_patch:
+            raise ValueError(
+                f"student {self.student} (patch {patch}) and teacher {self.teacher} (patch {teacher_patch}) "
+                "must share the token grid"
+            )
+        if self.img_size % patch:
+            raise ValueError(f"img_size {self.img_size} is not a multiple of the patch size {patch}")
         if self.deep_op not in ("fa", "fp"):
             raise ValueError(f"deep_op must be 'fa' or 'fp', got {self.deep_op!r}")
         if self.lift not in ("masked", "naive"):
@@ -205,7 +214,8 @@ class TolidModel(nn.Module):
         # Frustum Pooling replaces the patch embedding, and nothing is masked: both stay in the state dict
         # (checkpoint layout) but are frozen, so that DDP sees no unused trainable parameters.
         self.student.patch_embed.requires_grad_(False)
-        self.student.mask_token.requires_grad_(False)
+        if self.student.cfg.has_mask_token:  # DINOv2 only (DINO v1 has none)
+            self.student.mask_token.requires_grad_(False)
 
     def forward(
         self,
@@ -258,7 +268,8 @@ class TolidModel(nn.Module):
 
 class Teacher(nn.Module):
     """The frozen teacher ``T``: ImageNet-normalises ``(V, 3, H, W)`` RGB images in ``[0, 1]`` and returns
-    final-norm ``cls (V, C_T)`` and ``patches (V, (H/14)(W/14), C_T)``. Always in eval mode, no gradients."""
+    final-norm ``cls (V, C_T)`` and ``patches (V, (H/p)(W/p), C_T)`` (``p`` its patch size: 14 for DINOv2, 8
+    for ``dino_vits8``). Always in eval mode, no gradients."""
 
     def __init__(self, vit: DinoVisionTransformer) -> None:
         super().__init__()

@@ -1,7 +1,7 @@
-"""A DINOv2-compatible vision transformer (student ``G_phi`` and frozen teacher ``T``).
+"""A DINOv2- and DINO-compatible vision transformer (student ``G_phi`` and frozen teacher ``T``).
 
 The parameter names and shapes match the official ``dinov2_vit{s,b,l,g}14[_reg4]_pretrain.pth``
-checkpoints, so they load with ``strict=True``:
+checkpoints (family ``dinov2``), so they load with ``strict=True``:
 
 ``cls_token (1,1,D)``, ``pos_embed (1,1+37*37,D)``, ``register_tokens (1,R,D)`` (reg4 only),
 ``mask_token (1,D)``, ``patch_embed.proj.{weight,bias}`` (Conv2d, kernel = stride = 14),
@@ -9,10 +9,16 @@ checkpoints, so they load with ``strict=True``:
 ``blocks.N.ls1.gamma``, ``blocks.N.ls2.gamma``, ``blocks.N.mlp.fc1/fc2`` (4D, GELU) or, for the giant,
 ``blocks.N.mlp.w12/w3`` (SwiGLU), and ``norm``.
 
+Family ``dino`` (DINO v1, ``dino_vits8``: the ViT-S/8 teacher of the paper's DINO experiments) matches the
+official ``dino_deitsmall8_pretrain.pth`` (facebookresearch/dino ``vision_transformer.py``, ``vit_small``
+with ``patch_size=8, num_classes=0``): the same names without LayerScale (no ``ls1``/``ls2``), registers or
+``mask_token``; ``pos_embed (1, 1 + 28*28, 384)`` (224 / 8, CLS position first), ``patch_embed.proj``
+kernel = stride = 8, LayerNorm eps 1e-6, ``qkv`` with bias, ``norm`` at the end, no head.
+
 Token order is ``[CLS, registers, patches]``; the positional embedding (CLS and patches) is added before
 the registers are inserted. Images are ``(B, 3, H, W)`` RGB in ``[0, 1]``, normalised with the ImageNet
-mean and std by :func:`normalize_images`; ``H`` and ``W`` are multiples of the patch size. Patch tokens
-are flat row-major over the ``(H/14, W/14)`` grid.
+mean and std by :func:`normalize_images` (DINO and DINOv2 alike); ``H`` and ``W`` are multiples of the
+patch size ``p``. Patch tokens are flat row-major over the ``(H/p, W/p)`` grid.
 """
 
 from __future__ import annotations
@@ -28,11 +34,14 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from tolid_sim.errors import UserError
+
 from .state import state_dict_mismatch
 
 __all__ = [
     "ViTConfig",
     "VIT_CONFIGS",
+    "CheckpointMismatchError",
     "DinoVisionTransformer",
     "build_vit",
     "load_vit_checkpoint",
@@ -49,12 +58,17 @@ IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
 
 
+class CheckpointMismatchError(UserError, ValueError):
+    """A ViT checkpoint whose keys or shapes do not match the architecture (one line naming them)."""
+
+
 @dataclass(frozen=True)
 class ViTConfig:
-    """Architecture of a DINOv2 ViT.
+    """Architecture of a DINOv2 (``family="dinov2"``) or DINO v1 (``family="dino"``) ViT.
 
     ``interpolate_offset`` / ``interpolate_antialias``: plain checkpoints use ``0.1`` / ``False``, reg4
-    checkpoints ``0.0`` / ``True`` (offset 0 means interpolation to the target size).
+    checkpoints ``0.0`` / ``True`` (offset 0 means interpolation to the target size); DINO v1 uses
+    ``0.1`` / ``False``. ``img_size / patch_size`` is the side of the checkpoint's positional grid.
     """
 
     name: str
@@ -69,6 +83,17 @@ class ViTConfig:
     layer_scale_init: float = 1e-5
     interpolate_offset: float = 0.1
     interpolate_antialias: bool = False
+    family: str = "dinov2"
+
+    @property
+    def layer_scale(self) -> bool:
+        """LayerScale ``ls1`` / ``ls2`` in every block (DINOv2 only)."""
+        return self.family == "dinov2"
+
+    @property
+    def has_mask_token(self) -> bool:
+        """A ``mask_token`` parameter (DINOv2 only; unused here, kept for the checkpoint layout)."""
+        return self.family == "dinov2"
 
     @property
     def grid_size(self) -> int:
@@ -102,6 +127,8 @@ def _configs() -> dict[str, ViTConfig]:
             f"{name}_reg4", dim, depth, heads, ffn, num_register_tokens=4,
             interpolate_offset=0.0, interpolate_antialias=True,
         )  # fmt: skip
+    # DINO v1 ViT-S/8 (dino_deitsmall8_pretrain.pth): 384-d, 12 blocks, 6 heads, 224 / 8 = 28 x 28 grid
+    out["dino_vits8"] = ViTConfig("dino_vits8", 384, 12, 6, "mlp", patch_size=8, img_size=224, family="dino")
     return out
 
 
@@ -221,11 +248,11 @@ class Block(nn.Module):
         dim = cfg.embed_dim
         self.norm1 = nn.LayerNorm(dim, eps=1e-6)
         self.attn = Attention(dim, cfg.num_heads)
-        self.ls1 = LayerScale(dim, cfg.layer_scale_init)
+        self.ls1: nn.Module = LayerScale(dim, cfg.layer_scale_init) if cfg.layer_scale else nn.Identity()
         self.norm2 = nn.LayerNorm(dim, eps=1e-6)
         ffn = SwiGLUFFN if cfg.ffn == "swiglu" else Mlp
         self.mlp: nn.Module = ffn(dim, cfg.hidden_dim)
-        self.ls2 = LayerScale(dim, cfg.layer_scale_init)
+        self.ls2: nn.Module = LayerScale(dim, cfg.layer_scale_init) if cfg.layer_scale else nn.Identity()
 
     def forward(self, x: Tensor) -> Tensor:
         x = x + self.ls1(self.attn(self.norm1(x)))
@@ -233,7 +260,7 @@ class Block(nn.Module):
 
 
 class DinoVisionTransformer(nn.Module):
-    """DINOv2 ViT with the official parameter layout.
+    """DINOv2 (or DINO v1) ViT with the official parameter layout of its family.
 
     Use :meth:`forward_features` on images, or build the sequence yourself with :meth:`prepare_tokens`
     (images) / :meth:`tokens_from_patches` (given patch tokens, e.g. LiDAR-derived ones), advance it with
@@ -252,7 +279,8 @@ class DinoVisionTransformer(nn.Module):
         self.pos_embed = nn.Parameter(torch.zeros(1, 1 + cfg.grid_size**2, dim))
         if cfg.num_register_tokens:
             self.register_tokens = nn.Parameter(torch.zeros(1, cfg.num_register_tokens, dim))
-        self.mask_token = nn.Parameter(torch.zeros(1, dim))  # unused here; kept for the checkpoint layout
+        if cfg.has_mask_token:  # unused here; kept for the DINOv2 checkpoint layout
+            self.mask_token = nn.Parameter(torch.zeros(1, dim))
         self.blocks = nn.ModuleList(Block(cfg) for _ in range(cfg.depth))
         self.norm = nn.LayerNorm(dim, eps=1e-6)
         self.reset_parameters()
@@ -267,9 +295,13 @@ class DinoVisionTransformer(nn.Module):
         return 1 + self.num_register_tokens
 
     def reset_parameters(self) -> None:
-        """DINOv2-style random initialisation (truncated normal 0.02, CLS/registers normal 1e-6)."""
+        """DINOv2-style random initialisation (truncated normal 0.02, CLS/registers normal 1e-6); DINO v1
+        draws its CLS token from the truncated normal 0.02 too."""
         nn.init.trunc_normal_(self.pos_embed, std=0.02)
-        nn.init.normal_(self.cls_token, std=1e-6)
+        if self.cfg.family == "dino":
+            nn.init.trunc_normal_(self.cls_token, std=0.02)
+        else:
+            nn.init.normal_(self.cls_token, std=1e-6)
         if self.num_register_tokens:
             nn.init.normal_(self.register_tokens, std=1e-6)
         for m in self.modules():
@@ -403,11 +435,13 @@ def _unwrap_state_dict(obj: Any, path: Path) -> dict[str, Tensor]:
 
 
 def load_vit_checkpoint(model: DinoVisionTransformer, checkpoint: str | Path) -> None:
-    """Load an official DINOv2 (or Hugging Face) checkpoint into ``model`` with ``strict=True``.
+    """Load an official DINOv2 / DINO (or Hugging Face DINOv2) checkpoint into ``model`` with ``strict=True``.
 
     Raises:
         FileNotFoundError: the file does not exist.
-        ValueError: the keys or shapes do not match the architecture (the first few are listed).
+        CheckpointMismatchError: (a UserError and a ValueError) the keys or shapes do not match the
+            architecture; one line naming the first few missing, unexpected or mis-shaped keys.
+        ValueError: the file holds no recognisable state dict.
     """
     path = Path(checkpoint)
     if not path.is_file():
@@ -415,7 +449,7 @@ def load_vit_checkpoint(model: DinoVisionTransformer, checkpoint: str | Path) ->
     state = _unwrap_state_dict(torch.load(path, map_location="cpu", weights_only=True), path)
     parts = state_dict_mismatch(model.state_dict(), state)
     if parts:
-        raise ValueError(
+        raise CheckpointMismatchError(
             "; ".join([f"checkpoint {path} does not match architecture {model.cfg.name}", *parts])
         )
     model.load_state_dict(state, strict=True)
@@ -430,7 +464,7 @@ def build_vit(
         name: ``vits14``, ``vitb14``, ``vitl14``, ``vitg14`` (S 384-d/12 blocks/6 heads, B 768/12/12,
             L 1024/24/16, g 1536/40/24 SwiGLU), each with a ``_reg4`` variant (4 registers); tiny widths
             for tests: ``vitt14`` (32-d, 4 blocks, 2 heads) and ``vitm14`` (48-d, 2 blocks, 2 heads), also
-            with ``_reg4``.
+            with ``_reg4``; ``dino_vits8``: DINO v1 ViT-S/8 (384-d, 12 blocks, 6 heads, patch 8).
         checkpoint: path of a ``.pth`` state dict (official layout, ``model``/``teacher`` wrapper or
             Hugging Face names); ``None`` gives a seeded random initialisation, logged as such.
         seed: seed of the random initialisation (the global RNG is left untouched).
