@@ -17,6 +17,27 @@ import torch.distributed as dist
 from tolid_sim.classes import IGNORE_INDEX
 
 
+def iou_of(matrices: np.ndarray) -> np.ndarray:
+    """``(..., C)`` IoU per class of ``(..., C, C)`` confusion matrices (rows truth, columns predictions);
+    NaN for a class absent from both truth and predictions."""
+    m = np.asarray(matrices, dtype=np.float64)
+    tp = np.diagonal(m, axis1=-2, axis2=-1)
+    union = m.sum(axis=-2) + m.sum(axis=-1) - tp
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(union > 0, tp / np.maximum(union, 1), np.nan)
+
+
+def miou_of(matrices: np.ndarray) -> np.ndarray:
+    """``(...)`` mIoU of ``(..., C, C)`` confusion matrices: the mean over the classes with an IoU (NaN when
+    none has one)."""
+    iou = iou_of(matrices)
+    present = np.isfinite(iou)
+    count = present.sum(axis=-1)
+    total = np.where(present, iou, 0.0).sum(axis=-1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(count > 0, total / np.maximum(count, 1), np.nan)
+
+
 class ConfusionMatrix:
     """Accumulates (num_classes, num_classes) int64 counts of (truth, prediction) pairs."""
 
@@ -50,14 +71,10 @@ class ConfusionMatrix:
 
     def iou(self) -> np.ndarray:
         """(num_classes,) IoU per class; NaN for classes absent from both truth and predictions."""
-        tp = np.diag(self.matrix).astype(np.float64)
-        union = self.matrix.sum(axis=0) + self.matrix.sum(axis=1) - tp
-        with np.errstate(invalid="ignore", divide="ignore"):
-            return np.where(union > 0, tp / np.maximum(union, 1), np.nan)
+        return iou_of(self.matrix)
 
     def miou(self) -> float:
-        iou = self.iou()
-        return float(np.nanmean(iou)) if np.isfinite(iou).any() else float("nan")
+        return float(miou_of(self.matrix))
 
     def accuracy(self) -> float:
         total = self.matrix.sum()

@@ -100,6 +100,10 @@ class LabelledCorpus:
         """Sample tokens of the split, without reading points."""
         return [self.reader.sample(i, load_points=False).token for i in self.indices]
 
+    def scenes(self) -> list[str]:
+        """The scene of every sample of the split, without reading points."""
+        return [self.reader.sample(i, load_points=False).scene for i in self.indices]
+
     def item(
         self,
         pos: int,

@@ -40,8 +40,10 @@ __all__ = [
     "load_batch",
     "segmentation_loss",
     "fit",
+    "make_optimizer",
     "evaluate",
     "evaluate_cached",
+    "confusion_per_sample",
     "DEFAULT_AUGMENT",
 ]
 
@@ -111,6 +113,23 @@ def segmentation_loss(logits: Tensor, labels: Tensor, lovasz_weight: float = 1.0
     return ce + lovasz_weight * lovasz_softmax(F.softmax(logits, dim=1), labels, IGNORE_INDEX)
 
 
+def make_optimizer(
+    param_groups: list[dict], cfg: DownstreamConfig, steps_per_epoch: int
+) -> tuple[torch.optim.AdamW, torch.optim.lr_scheduler.LambdaLR]:
+    """AdamW over ``param_groups`` (each with its own ``lr``, default ``cfg.lr``, and optionally its own
+    ``weight_decay``, default ``cfg.weight_decay``) and the per-step schedule of ``cfg.epochs`` epochs.
+
+    The schedule is a factor common to every group (as ScaLR's ``LambdaLR(WarmupCosine)``): group ``g``
+    starting at ``lr_g`` has, at 0-based step ``t``, ``lr_g * warmup_cosine(t, T, lr, min_lr', w) / lr``
+    with ``T = epochs * steps_per_epoch``, ``lr = cfg.lr``, ``min_lr' = min(cfg.min_lr, lr)`` and the warmup
+    fraction ``w = min(warmup_epochs / epochs, 0.5)`` (:func:`tolid.train.schedule.warmup_cosine`).
+    """
+    total = cfg.epochs * steps_per_epoch
+    opt = torch.optim.AdamW(param_groups, lr=cfg.lr, weight_decay=cfg.weight_decay)
+    warm = min(cfg.warmup_epochs / cfg.epochs, 0.5)
+    return opt, make_scheduler(opt, total, cfg.lr, min(cfg.min_lr, cfg.lr), warm)
+
+
 def fit(
     forward: ForwardFn,
     modules: Sequence[nn.Module],
@@ -119,7 +138,8 @@ def fit(
     cfg: DownstreamConfig,
     desc: str = "train",
 ) -> list[dict]:
-    """Train: ``cfg.epochs`` passes over ``num_samples`` samples in batches of ``cfg.batch_size``.
+    """Train: ``cfg.epochs`` passes over ``num_samples`` samples in batches of ``cfg.batch_size``, with the
+    optimiser and schedule of :func:`make_optimizer` (one scheduler step per batch, skipped ones included).
 
     ``modules`` are switched to train mode (a frozen :class:`DeploymentModel` stays in eval mode).
     Batches without a labelled point are skipped. Returns one record per logged step (and per epoch).
@@ -128,10 +148,7 @@ def fit(
     if num_samples < 1:
         raise UserError(f"{desc}: the training split is empty")
     steps_per_epoch = math.ceil(num_samples / cfg.batch_size)
-    total = cfg.epochs * steps_per_epoch
-    lr = param_groups[0].get("lr", cfg.lr)
-    opt = torch.optim.AdamW(param_groups, lr=lr, weight_decay=cfg.weight_decay)
-    sched = make_scheduler(opt, total, lr, min(cfg.min_lr, lr), min(cfg.warmup_epochs / cfg.epochs, 0.5))
+    opt, sched = make_optimizer(param_groups, cfg, steps_per_epoch)
     records: list[dict] = []
     step = 0
     tic = time.perf_counter()
@@ -208,10 +225,22 @@ def evaluate_cached(
     head: nn.Module, cache: Sequence[CachedSample], num_classes: int, label: str = "val", class_set: str = ""
 ) -> ConfusionMatrix:
     """:func:`evaluate` on cached evaluation features (:func:`extract_features` with ``training=False``)."""
+    cm = ConfusionMatrix(num_classes)
+    if len(cache):
+        cm.matrix = confusion_per_sample(head, cache, num_classes).sum(axis=0)
+    return _check_any(cm, label, class_set)
+
+
+@torch.no_grad()
+def confusion_per_sample(head: nn.Module, cache: Sequence[CachedSample], num_classes: int) -> np.ndarray:
+    """``(len(cache), C, C)`` int64 confusion matrix of each cached sample at full resolution (their sum is
+    :func:`evaluate_cached`'s matrix); the study's scene-level bootstrap is built from them."""
     head.eval()
     dev = next(head.parameters()).device
-    cm = ConfusionMatrix(num_classes)
-    for s in cache:
+    out = np.zeros((len(cache), num_classes, num_classes), dtype=np.int64)
+    for i, s in enumerate(cache):
+        cm = ConfusionMatrix(num_classes)
         pred = head(s.feats.to(dev).T.unsqueeze(0))[0].argmax(0).cpu().numpy()
         cm.update(pred[s.inverse], s.point_labels)
-    return _check_any(cm, label, class_set)
+        out[i] = cm.matrix
+    return out

@@ -1,9 +1,11 @@
-"""The study report: ``report.md`` (cross-sensor mIoU matrices, differences, verdict), ``heatmap.png`` and
-``results.json``.
+"""The study report: ``report.md`` (cross-sensor mIoU matrices with 95 % intervals, differences, verdict,
+transfer against sensor distance), ``heatmap.png``, ``transfer_vs_distance.png`` and ``results.json``.
 
-The verdict compares every pretrained backbone with the random-init one over the whole matrix, its
-diagonal (probe trained and evaluated on the same rig: in-domain) and its off-diagonal cells
-(cross-sensor), in mIoU points; it is computed from the numbers, never written by hand.
+The verdict compares every pretrained backbone with the random-init one, and the oracle-teacher row with
+the random-teacher row, over the whole matrix, its diagonal (probe trained and evaluated on the same rig:
+in-domain) and its off-diagonal cells (cross-sensor), in mIoU points. It is computed from the scene-level
+bootstrap (:mod:`tolid.downstream.bootstrap`), never written by hand: "helped" when the whole 95 % interval
+of the difference lies above 0, "hurt" when it lies below, "no clear effect" otherwise.
 """
 
 from __future__ import annotations
@@ -14,98 +16,96 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from .bootstrap import GROUPS, SceneBootstrap
+from .sensor_distance import plot_transfer_vs_distance, rank_correlation, transfer_drop
+
 if TYPE_CHECKING:
     from .study import StudyResult
 
-__all__ = ["write_report", "compare", "verdict", "matrix_table"]
+__all__ = ["write_report", "matrix_table", "call", "RESOLVE_POINTS"]
 
 RANDOM = "random-init"
+RESOLVE_POINTS = 2.0
+"""The effect size (mIoU points) a study should resolve: its 95 % intervals narrower than +-2 points."""
+GROUP_TEXT = {
+    "all": "whole matrix",
+    "in_domain": "in-domain (probe trained and evaluated on the same rig)",
+    "cross_sensor": "cross-sensor (trained on one rig, evaluated on another)",
+}
 
 
-def matrix_table(m: np.ndarray, rigs: list[str], signed: bool = False) -> str:
-    """Markdown table of a ``(A, B)`` matrix in [0, 1] as percent; rows = probe trained on, columns =
-    evaluated on."""
-    fmt = "{:+.1f}" if signed else "{:.1f}"
+def _pct(v: float, signed: bool) -> str:
+    if not np.isfinite(v):
+        return "n/a"
+    return f"{v:+.1f}" if signed else f"{v:.1f}"
+
+
+def matrix_table(
+    m: np.ndarray, rigs: list[str], signed: bool = False, intervals: np.ndarray | None = None
+) -> str:
+    """Markdown table of a ``(A, B)`` matrix in percent (or points); rows = probe trained on, columns =
+    evaluated on; ``intervals (A, B, 2)`` in the same unit are printed as ``[lo, hi]`` under each value."""
     lines = [
         "| trained on \\ evaluated on | " + " | ".join(rigs) + " | mean |",
         "|---|" + "---:|" * (len(rigs) + 1),
     ]
-    for a, row in zip(rigs, m, strict=True):
-        lines.append(
-            f"| **{a}** | "
-            + " | ".join(fmt.format(100 * v) for v in row)
-            + f" | {fmt.format(100 * np.nanmean(row))} |"
-        )
+    for i, (a, row) in enumerate(zip(rigs, m, strict=True)):
+        cells = []
+        for j, v in enumerate(row):
+            text = _pct(v, signed)
+            if intervals is not None:
+                lo, hi = intervals[i, j]
+                text += f" [{_pct(lo, signed)}, {_pct(hi, signed)}]"
+            cells.append(text)
+        mean = float(np.nanmean(row)) if np.isfinite(row).any() else float("nan")
+        lines.append(f"| **{a}** | " + " | ".join(cells) + f" | {_pct(mean, signed)} |")
     return "\n".join(lines)
 
 
-GROUPS = ("all", "in_domain", "cross_sensor")
-"""Cell groups of a comparison: the whole matrix, its diagonal, its off-diagonal cells."""
-
-
-def compare(pre_seeds: np.ndarray, base_seeds: np.ndarray) -> dict[str, float]:
-    """Pretrained vs random-init from ``(K, A, B)`` per-seed matrices (seed k paired across backbones).
-
-    Per group (:data:`GROUPS`): the mean mIoU difference in points (``<group>``) and its standard error
-    over the paired seeds (``se_<group>``, NaN with one seed); plus the cells that improved and the mean
-    seed-to-seed std of a cell."""
-    pre, base = pre_seeds.mean(0), base_seeds.mean(0)
-    d = 100 * (pre - base)
-    k, n = pre_seeds.shape[0], len(d)
-    masks = {
-        "all": np.ones((n, n), bool),
-        "in_domain": np.eye(n, dtype=bool),
-        "cross_sensor": ~np.eye(n, dtype=bool),
-    }
-    per_seed = 100 * (pre_seeds - base_seeds)
-    out: dict[str, float] = {"seeds": k}
-    for g, m in masks.items():
-        if not m.any():
-            out[g], out[f"se_{g}"] = float("nan"), float("nan")
-            continue
-        values = per_seed[:, m].mean(1)
-        out[g] = float(values.mean())
-        out[f"se_{g}"] = float(values.std(ddof=1) / np.sqrt(k)) if k > 1 else float("nan")
-    out.update(
-        improved_cells=int((d > 0).sum()),
-        cells=int(d.size),
-        cell_seed_std=float(
-            100 * np.concatenate([pre_seeds.std(0).ravel(), base_seeds.std(0).ravel()]).mean()
-        ),
-        pretrained_mean=float(100 * np.nanmean(pre)),
-        random_mean=float(100 * np.nanmean(base)),
-    )
-    return out
-
-
-def _call(value: float, se: float, floor: float) -> str:
-    noise = max(floor, 2 * se) if np.isfinite(se) else floor
-    if not np.isfinite(value):
+def call(value: float, lo: float, hi: float) -> str:
+    """``helped`` / ``hurt`` / ``no clear effect`` of a difference from its 95 % interval."""
+    if not (np.isfinite(lo) and np.isfinite(hi)):
         return "n/a"
-    word = "helped" if value > noise else "hurt" if value < -noise else "no clear effect"
-    spread = f" ± {se:.1f} SE" if np.isfinite(se) else ""
-    return f"{word} ({value:+.1f}{spread} points; threshold {noise:.1f})"
+    return "helped" if lo > 0 else "hurt" if hi < 0 else "no clear effect"
 
 
-def verdict(name: str, c: dict[str, float], floor: float = 1.0) -> str:
-    """An honest summary: for the whole matrix, in-domain and cross-sensor cells, whether pretraining
-    helped, hurt or had no clear effect; the threshold is the larger of ``floor`` points and two standard
-    errors of the paired-seed difference."""
-    overall = _call(c["all"], c["se_all"], floor)
-    head = {"helped": "**Pretraining helped**", "hurt": "**Pretraining hurt**"}.get(
-        overall.split(" (")[0], "**No clear effect of pretraining overall**"
-    )
-    return (
-        f"{head} ({name}): mean mIoU {c['pretrained_mean']:.1f}% vs {c['random_mean']:.1f}% for the "
-        f"random-init backbone; better in {c['improved_cells']} of {c['cells']} cells.\n\n"
-        f"- whole matrix: {overall}\n"
-        f"- in-domain (probe trained and evaluated on the same rig): "
-        f"{_call(c['in_domain'], c['se_in_domain'], floor)}\n"
-        f"- cross-sensor (trained on one rig, evaluated on another): "
-        f"{_call(c['cross_sensor'], c['se_cross_sensor'], floor)}\n\n"
-        f"Threshold: the larger of {floor:.0f} point and 2 standard errors over {c['seeds']} paired probe "
-        f"seeds (mean seed-to-seed std of a cell: {c['cell_seed_std']:.1f} points)."
-    )
+def _comparisons(result: StudyResult) -> dict[str, dict[str, Any]]:
+    """``"<name> vs <base>"`` -> the bootstrap difference (points), for every pretrained row against
+    random-init, and the oracle-teacher row against the random-teacher row of the same mix."""
+    boot = result.boot
+    assert boot is not None
+    pairs = [(n, RANDOM) for n in result.backbones if n != RANDOM]
+    for n in result.backbones:
+        if "oracle teacher" in n:
+            other = n.replace("oracle teacher", "random teacher")
+            if other in result.backbones:
+                pairs.append((n, other))
+    return {f"{n} vs {b}": {"name": n, "base": b, **boot.difference(n, b)} for n, b in pairs}
+
+
+def _verdict_lines(key: str, d: dict[str, Any], boot: SceneBootstrap) -> list[str]:
+    name, base = d["name"], d["base"]
+    pn, pb = boot.group_intervals(name), boot.group_intervals(base)
+    overall = call(d["all"], *d["all_interval"])
+    head = {"helped": "**Helped**", "hurt": "**Hurt**"}.get(overall, "**No clear effect overall**")
+    lines = [
+        f"### {name} vs {base}",
+        "",
+        f"{head}: mean mIoU {pn['all'][0]:.1f}% [{pn['all'][1]:.1f}, {pn['all'][2]:.1f}] vs "
+        f"{pb['all'][0]:.1f}% [{pb['all'][1]:.1f}, {pb['all'][2]:.1f}]; better in "
+        f"{int((np.asarray(d['cells']) > 0).sum())} of {np.asarray(d['cells']).size} cells.",
+        "",
+    ]
+    for g in GROUPS:
+        lo, hi = d[f"{g}_interval"]
+        half = (hi - lo) / 2 if np.isfinite(hi - lo) else float("nan")
+        resolved = "resolves" if np.isfinite(half) and half <= RESOLVE_POINTS else "does not resolve"
+        lines.append(
+            f"- {GROUP_TEXT[g]}: {call(d[g], lo, hi)} ({_pct(d[g], True)} points, 95 % interval "
+            f"[{_pct(lo, True)}, {_pct(hi, True)}]; half-width {half:.1f}: {resolved} a "
+            f"{RESOLVE_POINTS:.0f}-point effect)"
+        )
+    return [*lines, ""]
 
 
 def _heatmap(result: StudyResult, path: Path) -> None:
@@ -123,117 +123,184 @@ def _heatmap(result: StudyResult, path: Path) -> None:
     ]
     k = len(rigs)
     fig, axes = plt.subplots(
-        1, len(panels), figsize=(1.2 + 1.1 * k * len(panels), 1.4 + 0.9 * k), squeeze=False
+        1, len(panels), figsize=(1.2 + 1.4 * k * len(panels), 1.6 + 0.9 * k), squeeze=False
     )
     for ax, (title, m, signed) in zip(axes[0], panels, strict=True):
         v = 100 * m
+        top = max(float(np.nanmax(np.abs(v))), 1.0)
         if signed:
-            lim = max(float(np.nanmax(np.abs(v))), 1.0)
-            im = ax.imshow(v, cmap="RdBu", vmin=-lim, vmax=lim)
+            im = ax.imshow(v, cmap="RdBu", vmin=-top, vmax=top)
         else:
-            im = ax.imshow(v, cmap="viridis", vmin=0, vmax=max(float(np.nanmax(v)), 1.0))
-        top = max(float(np.nanmax(np.abs(v))), 1e-9)
+            im = ax.imshow(v, cmap="viridis", vmin=0, vmax=top)
         for i in range(k):
             for j in range(k):
-                ax.text(
-                    j,
-                    i,
-                    f"{v[i, j]:+.1f}" if signed else f"{v[i, j]:.1f}",
-                    ha="center",
-                    va="center",
-                    fontsize=8,
-                    color=("white" if abs(v[i, j]) > 0.6 * top else "black")
-                    if signed
-                    else ("black" if v[i, j] > 0.6 * top else "white"),
-                )
+                dark = abs(v[i, j]) > 0.6 * top
+                colour = ("white" if dark else "black") if signed else ("black" if dark else "white")
+                ax.text(j, i, _pct(v[i, j], signed), ha="center", va="center", fontsize=8, color=colour)
         ax.set_xticks(range(k), rigs, rotation=45, ha="right", fontsize=7)
         ax.set_yticks(range(k), rigs, fontsize=7)
         ax.set_xlabel("evaluated on", fontsize=8)
         ax.set_ylabel("probe trained on", fontsize=8)
-        ax.set_title(title + (" (points)" if signed else " mIoU %"), fontsize=8)
+        ax.set_title(title.replace("pretrained ", "") + (" (points)" if signed else " mIoU %"), fontsize=7)
         fig.colorbar(im, ax=ax, fraction=0.046)
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
 
 
-def write_report(result: StudyResult) -> Path:
-    """Write ``report.md``, ``heatmap.png`` and ``results.json`` into ``result.out``; returns the report."""
-    out = result.out
+def _distance_section(result: StudyResult) -> tuple[list[str], dict[str, Any]]:
+    """Markdown lines on the rigs' sensor distance and each backbone's transfer drop against it."""
+    dist = result.distances
+    if dist is None or len(result.rigs) < 2:
+        return [], {}
     rigs = result.rigs
-    base = result.matrix(RANDOM)
-    base_seeds = result.seed_matrices(RANDOM)
-    comparisons = {n: compare(result.seed_matrices(n), base_seeds) for n in result.backbones if n != RANDOM}
+    order = [dist.rigs.index(r) for r in rigs]
+    chamfer = dist.chamfer_m[np.ix_(order, order)]
+    js = dist.density_js[np.ix_(order, order)]
+    drops = {n: transfer_drop(result.matrix(n)) for n in result.backbones}
+    plot_transfer_vs_distance(chamfer, drops, rigs, result.out / "transfer_vs_distance.png",
+                              "symmetric Chamfer distance between the rigs' sweeps (m)")  # fmt: skip
+    lines = [
+        "## Transfer against sensor distance",
+        "",
+        f"Distance between the rigs' LiDARs on the same {dist.frames}+ paired val keyframes (ego frame, "
+        f"points within {dist.settings.get('max_range_m')} m): symmetric Chamfer distance in metres "
+        "(upper triangle) and Jensen-Shannon divergence of the (range, elevation) densities (lower "
+        "triangle); see `tolid/downstream/sensor_distance.py` for the definitions.",
+        "",
+        "| | " + " | ".join(rigs) + " |",
+        "|---|" + "---:|" * len(rigs),
+    ]
+    for i, a in enumerate(rigs):
+        cells = ["-" if i == j else (f"{chamfer[i, j]:.3f} m" if j > i else f"JS {js[i, j]:.3f}")
+                 for j in range(len(rigs))]  # fmt: skip
+        lines.append(f"| **{a}** | " + " | ".join(cells) + " |")
+    lines += [
+        "",
+        "Transfer drop of a cell a -> b: mIoU(b -> b) - mIoU(a -> b), the loss against the evaluation rig's "
+        "own probe. Spearman rank correlation of the drop with the Chamfer distance, over the "
+        f"{len(rigs) * (len(rigs) - 1)} off-diagonal cells:",
+        "",
+    ]
+    record: dict[str, Any] = {"distances": dist.to_dict(), "correlation": {}}
+    for n, d in drops.items():
+        rho, p = rank_correlation(np.where(np.eye(len(rigs), dtype=bool), np.nan, chamfer), d)
+        rho_js, p_js = rank_correlation(np.where(np.eye(len(rigs), dtype=bool), np.nan, js), d)
+        record["correlation"][n] = {"chamfer_rho": rho, "chamfer_p": p, "js_rho": rho_js, "js_p": p_js}
+        lines.append(f"- {n}: rho {_pct(rho, True)[:5]} (p = {p:.2f}) against Chamfer, "
+                     f"{_pct(rho_js, True)[:5]} (p = {p_js:.2f}) against JS")  # fmt: skip
+    lines += [
+        "",
+        f"With {len(rigs)} rigs the {len(rigs) * (len(rigs) - 1)} cells share rigs, so they are not "
+        "independent and the p-values are optimistic; read the sign, not the significance.",
+        "",
+        "![transfer against sensor distance](transfer_vs_distance.png)",
+        "",
+    ]
+    return lines, record
+
+
+def write_report(result: StudyResult) -> Path:
+    """Write ``report.md``, ``heatmap.png``, ``transfer_vs_distance.png`` and ``results.json`` into
+    ``result.out``; returns the report."""
+    out, rigs, boot, info = result.out, result.rigs, result.boot, result.info
+    assert boot is not None
+    comparisons = _comparisons(result)
     _heatmap(result, out / "heatmap.png")
-    info = result.info
     s = info.get("settings", {})
     lines = [
         "# TOLiD controlled cross-sensor study",
         "",
         f"Rigs: {', '.join(rigs)}; scene recipe `{s.get('scene')}`; {s.get('train_scenes')} train and "
         f"{s.get('val_scenes')} held-out val scenes x {s.get('frames')} frames (every frame a keyframe), "
-        f"the same scenes and trajectories for every rig. Pretraining preset `{s.get('pretrain')}`, linear "
-        f"probes (`{s.get('probe')}` preset: frozen backbone, BatchNorm + linear head, CE + Lovász) over "
-        f"`{s.get('classes')}`, every corpus paired with the fixed `{s.get('probe_rig')}` camera rig. "
+        f"the same scenes and trajectories for every rig. Pretraining preset `{s.get('pretrain')}` "
+        f"({boot.pretrain_seeds} pretraining seed(s) per row), linear probes (`{s.get('probe')}` preset: "
+        f"frozen backbone, BatchNorm + linear head, CE + Lovász; {boot.probe_seeds} probe seeds averaged) "
+        f"over `{s.get('classes')}`, every corpus paired with the fixed `{s.get('probe_rig')}` camera rig. "
         "mIoU (%) from one confusion matrix over the whole val split at full resolution (each point "
         "takes its voxel's prediction).",
+        "",
+        "Teachers: " + "; ".join(f"{n}: {t}" for n, t in info.get("teachers", {}).items()) + ".",
+        "",
+        f"Uncertainty: 95 % percentile intervals of a paired bootstrap over the {len(boot.scenes)} val "
+        f"scenes ({s.get('bootstrap_draws')} draws; pretraining seeds resampled too when there are "
+        "several). They cover which scenes were drawn, the largest source of variation here; they do not "
+        "cover other scene recipes, other rigs or the gap to real data.",
         "",
         "## Verdict",
         "",
     ]
-    lines += [verdict(n, c) for n, c in comparisons.items()] or ["(no pretrained backbone)"]
-    lines += [
-        "",
-        "The standard error covers only the probes' own randomness (head initialisation, point draws); with "
-        "few val frames from few scenes the scene-to-scene variation is larger, so read small "
-        "differences as noise.",
-        "",
-    ]
-    for name in result.backbones:
-        lines += [f"## {name}", "", matrix_table(result.matrix(name), rigs), ""]
-    for name in comparisons:
+    for key, d in comparisons.items():
+        lines += _verdict_lines(key, d, boot)
+    if any("random teacher" in n for n in result.backbones):
         lines += [
-            f"## {name} minus {RANDOM} (mIoU points)",
-            "",
-            matrix_table(result.matrix(name) - base, rigs, signed=True),
+            "The random teacher is a seeded random ViT (no pretrained weights): a gain from it is a gain "
+            "from distilling an untrained network's features, not evidence for the method. The oracle "
+            "teacher knows the simulator's class and instance labels: a gain from it shows what the "
+            "distillation transfers given a teacher that knows the scene, not what DINOv2 would give.",
             "",
         ]
-    lines += ["![cross-sensor matrices](heatmap.png)", "", "## Run", ""]
-    if info.get("command"):
-        lines += [f"Command: `{info['command']}`", ""]
-    secs = result.seconds
-    total = sum(secs.values())
-    lines.append(
-        f"Wall time: {total / 60:.1f} min (" + ", ".join(f"{k} {v:.0f} s" for k, v in secs.items()) + ")."
-    )
-    lines.append("")
-    lines.append(f"Samples per rig: train {info.get('train_samples')}, val {info.get('val_samples')}.")
-    lines.append("")
-    if info.get("verify"):
-        lines += _verify_table(info["verify"])
-    for n, src in info.get("backbones", {}).items():
-        lines.append(f"- {n}: {src}")
-    lines.append("")
+    for name in result.backbones:
+        lines += [f"## {name}", "", matrix_table(100 * result.matrix(name), rigs, False,
+                                                 100 * boot.cell_intervals(name)), ""]  # fmt: skip
+    for d in comparisons.values():
+        table = matrix_table(np.asarray(d["cells"]), rigs, True, np.asarray(d["cell_intervals"]))
+        lines += [f"## {d['name']} minus {d['base']} (mIoU points)", "", table, ""]
+    lines += ["![cross-sensor matrices](heatmap.png)", ""]
+    dist_lines, dist_record = _distance_section(result)
+    lines += dist_lines
+    lines += _run_lines(result)
     path = out / "report.md"
     path.write_text("\n".join(lines))
     record: dict[str, Any] = {
         "rigs": rigs,
         "backbones": result.backbones,
         "miou": result.miou,
-        "miou_per_seed": result.runs,
-        "comparisons": comparisons,
-        "seconds": secs,
+        "miou_intervals": {n: boot.cell_intervals(n).tolist() for n in result.backbones},
+        "miou_per_probe_seed": result.runs,
+        "comparisons": {k: _plain(v) for k, v in comparisons.items()},
+        "seconds": result.seconds,
+        **dist_record,
         **info,
     }
     (out / "results.json").write_text(json.dumps(record, indent=2, default=str) + "\n")
     return path
 
 
+def _plain(value: Any) -> Any:
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, tuple):
+        return list(value)
+    return value
+
+
+def _run_lines(result: StudyResult) -> list[str]:
+    info, secs = result.info, result.seconds
+    lines = ["## Run", ""]
+    if info.get("command"):
+        lines += [f"Command: `{info['command']}`", ""]
+    total = sum(secs.values())
+    lines += [
+        f"Wall time: {total / 60:.1f} min (" + ", ".join(f"{k} {v:.0f} s" for k, v in secs.items()) + ").",
+        "",
+        f"Samples per rig: train {info.get('train_samples')}, val {info.get('val_samples')}.",
+        "",
+    ]
+    if info.get("verify"):
+        lines += _verify_table(info["verify"])
+    for n, src in info.get("backbones", {}).items():
+        lines.append(f"- {n}: {', '.join(src) if isinstance(src, list) else src}")
+    return [*lines, ""]
+
+
 def _verify_table(verified: dict[str, dict]) -> list[str]:
     """Markdown lines: each generated corpus' ``tolid-sim verify`` figures (all cameras together)."""
     lines = [
-        "Generated corpora, `tolid-sim verify` (integrity passed; LiDAR points against the stored depth and"
-        " class images, all cameras):",
+        "Generated corpora, `tolid-sim verify` (integrity and the consistency thresholds passed; LiDAR "
+        "points against the stored depth and class images, all cameras):",
         "",
         "| corpus | samples | points | compared | depth median abs err (cm) | p99 rel err (%)"
         " | class agreement (%) | visibility violations |",

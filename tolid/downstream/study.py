@@ -4,13 +4,19 @@
    (nuScenes layout): ``STUDY/corpora/train/<rig>`` from ``train_scenes`` scenes (seed ``seed``) and
    ``STUDY/corpora/val/<rig>`` from ``val_scenes`` held-out scenes (seed ``seed + 1000``). Every frame is
    a keyframe (labels and, for pretraining, images).
-2. **Pretraining** — once per pretraining mix (default: every rig's train corpus), ``tolid pretrain`` into
-   ``STUDY/pretrain/<mix>`` (resumed if interrupted, skipped when finished).
+2. **Pretraining** — per teacher (``random``: a seeded random ViT; ``oracle``: simulator labels,
+   :mod:`tolid.models.oracle`; ``dinov2`` when checkpoints are given), pretraining mix (default: every
+   rig's train corpus) and pretraining seed, ``tolid pretrain`` into ``STUDY/pretrain/<teacher>/<mix>``
+   (``.../seed<k>`` with several seeds; resumed if interrupted, skipped when finished).
 3. **Probe matrix** — for the random-init backbone and every pretrained one, a linear probe trained on
    rig A's train corpus is evaluated on rig B's val corpus, for all A, B; every corpus is paired with the
-   same fixed camera rig (nuScenes) as in the paper.
-4. **Report** — ``STUDY/report.md`` (matrices, differences, the verdict), ``STUDY/heatmap.png``,
-   ``STUDY/results.json``.
+   same fixed camera rig (nuScenes) as in the paper. One confusion matrix is kept per val scene.
+4. **Uncertainty** — a paired scene-level bootstrap over the val scenes (and pretraining seeds),
+   :mod:`tolid.downstream.bootstrap`, gives a 95 % interval for every cell and every difference.
+5. **Sensor distance** — the rigs' LiDARs compared on the same val scenes
+   (:mod:`tolid.downstream.sensor_distance`), and each cell's transfer drop plotted against it.
+6. **Report** — ``STUDY/report.md`` (matrices with intervals, differences, the verdict),
+   ``STUDY/heatmap.png``, ``STUDY/transfer_vs_distance.png``, ``STUDY/results.json``.
 
 Everything is a function of the settings, so rerunning a finished study only rewrites the report.
 """
@@ -31,17 +37,31 @@ import numpy as np
 import torch
 
 from tolid.data.corpus import CorpusSpec
+from tolid.metrics import miou_of
 from tolid_sim.errors import UserError
 
 from .backbone import Backbone, load_backbone
+from .bootstrap import SceneBootstrap, bootstrap_study
 from .config import DownstreamConfig, downstream_config
 from .data import DEFAULT_RIG, LabelledCorpus, open_labelled
 from .deploy import make_head
-from .engine import evaluate_cached, extract_features
+from .engine import confusion_per_sample, extract_features
 from .probe import deployment, train_frozen_head
 from .report import write_report
+from .sensor_distance import RigDistances, rig_distances
 
-__all__ = ["StudySettings", "STUDY_PRESETS", "StudyResult", "run_study", "parse_mix"]
+__all__ = [
+    "StudySettings",
+    "STUDY_PRESETS",
+    "StudyResult",
+    "run_study",
+    "parse_mix",
+    "backbone_name",
+    "check_disk_space",
+    "study_disk_bytes",
+    "TEACHER_ROWS",
+    "RANDOM_INIT",
+]
 
 log = logging.getLogger("tolid.downstream")
 
@@ -71,6 +91,12 @@ class StudySettings:
             with it; None: full size). Images only feed the pretraining teacher (crops resized to the
             model input, 56 px in ``tiny``), so this saves rendering time without changing the LiDAR or
             any camera geometry; the scaled rig specs are written to ``STUDY/rigs/``.
+        teachers: the pretrained rows, by teacher (``random``, ``oracle``); ``dinov2`` is added when
+            ``teacher_checkpoint`` is given (with ``student_checkpoint``, the paper's method).
+        pretrain_seeds: pretrainings per (teacher, mix), seeds ``seed .. seed + P - 1`` (the random-init
+            baseline uses the same seeds for its initialisation); the bootstrap resamples them.
+        bootstrap_draws: draws of the scene-level bootstrap.
+        distance_frames: paired val frames per rig pair for the sensor distance (None: all).
     """
 
     rigs: tuple[str, ...] = ("nuscenes", "semantickitti", "pandasetgt")
@@ -90,6 +116,17 @@ class StudySettings:
     workers: int = 1
     frame_rate: float | None = 2.0
     camera_scale: float | None = None
+    teachers: tuple[str, ...] = ("random", "oracle")
+    teacher_checkpoint: str | None = None
+    student_checkpoint: str | None = None
+    pretrain_seeds: int = 1
+    bootstrap_draws: int = 2000
+    distance_frames: int | None = 16
+
+    def teacher_rows(self) -> tuple[str, ...]:
+        """The teachers of the pretrained rows, ``dinov2`` last when its checkpoint is given."""
+        rows = tuple(t for t in self.teachers if t != "dinov2")
+        return (*rows, "dinov2") if self.teacher_checkpoint else rows
 
 
 STUDY_PRESETS: dict[str, StudySettings] = {
@@ -112,6 +149,25 @@ STUDY_PRESETS: dict[str, StudySettings] = {
         workers=2,
         camera_scale=0.25,
     ),
+    "small": StudySettings(
+        train_scenes=8,
+        val_scenes=8,
+        frames=6,
+        pretrain="tiny",
+        pretrain_overrides=(
+            "epochs=12",
+            "data.num_workers=0",
+            "progress=false",
+            "log_every=10",
+            "checkpoint_every=1000",
+            "keep_checkpoints=1",
+            "threads=1",
+        ),
+        probe="tiny",
+        probe_overrides=("epochs=30",),
+        workers=2,
+        camera_scale=0.25,
+    ),
     "paper": StudySettings(
         train_scenes=40,
         val_scenes=10,
@@ -126,8 +182,9 @@ STUDY_PRESETS: dict[str, StudySettings] = {
 
 @dataclass
 class StudyResult:
-    """Matrices ``miou[backbone][train rig][val rig]`` in [0, 1] (mean over probe seeds; ``runs`` holds the
-    per-seed values), timings and paths."""
+    """Matrices ``miou[backbone][train rig][val rig]`` in [0, 1] (mean over pretraining and probe seeds;
+    ``runs`` holds the per-probe-seed values), the scene-level bootstrap, the rigs' sensor distances,
+    timings and paths."""
 
     out: Path
     rigs: list[str]
@@ -136,6 +193,8 @@ class StudyResult:
     runs: dict[str, dict[str, dict[str, list[float]]]] = field(default_factory=dict)
     seconds: dict[str, float] = field(default_factory=dict)
     info: dict[str, Any] = field(default_factory=dict)
+    boot: SceneBootstrap | None = None
+    distances: RigDistances | None = None
 
     def matrix(self, backbone: str) -> np.ndarray:
         """``(A, B)`` mean mIoU over the probe seeds."""
@@ -232,17 +291,30 @@ def _complete(root: Path) -> bool:
         return False
 
 
-def _pretrain(s: StudySettings, corpora: list[Path], out: Path) -> Path:
+TEACHER_ROWS = {"random": "random teacher", "oracle": "oracle teacher", "dinov2": "DINOv2 teacher"}
+"""Row label of each teacher kind (:mod:`tolid.train.teachers`)."""
+RANDOM_INIT = "random-init"
+
+
+def backbone_name(mix: str, teacher: str) -> str:
+    """Report name of a pretrained row, e.g. ``pretrained (all, oracle teacher)``."""
+    return f"pretrained ({mix}, {TEACHER_ROWS[teacher]})"
+
+
+def _pretrain(s: StudySettings, corpora: list[Path], out: Path, teacher: str, seed: int) -> Path:
     from tolid.train import checkpoint as ckpt
     from tolid.train.config import load_config, validate_config
     from tolid.train.pretrain import pretrain
 
-    cfg = load_config(s.pretrain, [*s.pretrain_overrides, f"seed={s.seed}"])
+    cfg = load_config(s.pretrain, [*s.pretrain_overrides, f"seed={seed}"])
     raw = cfg.model_dump(mode="json")
     raw["data"]["corpora"] = [CorpusSpec("nuscenes", str(c), name=c.name).to_dict() for c in corpora]
     cfg = validate_config(raw, "study")
     resume = ckpt.latest_checkpoint(out) is not None
-    pretrain(cfg, out, resume=resume)
+    if teacher == "dinov2":
+        pretrain(cfg, out, resume=resume, teacher=s.teacher_checkpoint, student=s.student_checkpoint)
+    else:
+        pretrain(cfg, out, resume=resume, teacher=teacher)
     return out
 
 
@@ -250,35 +322,74 @@ def _probe_matrix(
     backbone: Backbone,
     trains: dict[str, LabelledCorpus],
     vals: dict[str, LabelledCorpus],
+    val_scene_index: dict[str, np.ndarray],
+    n_scenes: int,
     cfg: DownstreamConfig,
     seeds: int = 1,
-) -> dict[str, dict[str, list[float]]]:
-    """``miou[train rig][val rig]`` = one value per probe seed (``cfg.seed + k``); frozen features are
-    extracted once (without augmentation) and shared by the seeds."""
+) -> np.ndarray:
+    """``(K, A, B, S, C, C)`` confusion matrices per probe seed (``cfg.seed + k``), train rig, val rig and
+    val scene (``val_scene_index[b]``: the scene row of each val sample); frozen features are extracted
+    once (without augmentation) and shared by the seeds."""
     dev = cfg.torch_device()
     deploy = deployment(backbone, device=dev)
     val_cache = {b: extract_features(deploy, corpus) for b, corpus in vals.items()}
-    out: dict[str, dict[str, list[float]]] = {}
-    for a, train in trains.items():
+    rigs = list(trains)
+    C = next(iter(trains.values())).num_classes
+    out = np.zeros((seeds, len(rigs), len(vals), n_scenes, C, C), dtype=np.int64)
+    for i, (a, train) in enumerate(trains.items()):
         train_cache = None if cfg.augment else extract_features(deploy, train)
-        out[a] = {b: [] for b in vals}
         for k in range(seeds):
             c = replace(cfg, seed=cfg.seed + k)
             with torch.random.fork_rng(devices=[]):
                 torch.manual_seed(c.seed)
                 head = make_head("linear", deploy.out_channels, train.num_classes).to(dev)
             train_frozen_head(deploy, head, train, c, f"probe {a} seed {c.seed}", cache=train_cache)
-            for b, cache in val_cache.items():
-                cm = evaluate_cached(head, cache, train.num_classes, vals[b].label, train.class_set)
-                out[a][b].append(cm.miou())
-        means = ", ".join(f"{b} {100 * np.mean(v):.1f}" for b, v in out[a].items())
+            for j, (b, cache) in enumerate(val_cache.items()):
+                per_sample = confusion_per_sample(head, cache, C)
+                np.add.at(out[k, i, j], val_scene_index[b], per_sample)
+                if per_sample.sum() == 0:
+                    raise UserError(f"{vals[b].label}: the evaluation split has no labelled point")
+        means = ", ".join(
+            f"{b} {100 * miou_of(out[:, i, j].sum(axis=1)).mean():.1f}" for j, b in enumerate(vals)
+        )
         log.info("probe %s [%s]: %s", a, backbone.source, means)
     return out
+
+
+def _val_scenes(vals: dict[str, LabelledCorpus]) -> tuple[list[str], dict[str, np.ndarray]]:
+    """The val scenes (shared by every rig: they captured the same scenes) and each sample's scene row."""
+    per_rig = {r: c.scenes() for r, c in vals.items()}
+    names = sorted({n for v in per_rig.values() for n in v})
+    for r, v in per_rig.items():
+        if sorted(set(v)) != names:
+            raise UserError(f"val corpus {vals[r].label}: its scenes differ from the other rigs' val scenes")
+    row = {n: i for i, n in enumerate(names)}
+    return names, {r: np.array([row[n] for n in v], dtype=np.int64) for r, v in per_rig.items()}
 
 
 CorpusMaker = Callable[[StudySettings, Path, int, int], dict[str, Any]]
 """``(settings, split folder, seed, scenes) -> summary``: writes ``<split folder>/<rig name>`` for every rig
 (nuScenes layout, labelled, with camera images); the default is the simulator (:mod:`tolid_sim.generate`)."""
+
+
+def _check_settings(s: StudySettings) -> None:
+    if s.train_scenes < 1 or s.val_scenes < 1 or s.frames < 1:
+        raise UserError("a study needs at least one train scene, one val scene and one frame")
+    if s.pretrain_seeds < 1 or s.probe_seeds < 1:
+        raise UserError("--pretrain-seeds and probe seeds must be at least 1")
+    if s.bootstrap_draws < 100:
+        raise UserError(f"bootstrap_draws {s.bootstrap_draws}: use at least 100 draws (default 2000)")
+    bad = [t for t in s.teachers if t not in TEACHER_ROWS]
+    if bad:
+        raise UserError(f"--teacher {bad[0]!r}: expected one of {', '.join(TEACHER_ROWS)}")
+    if "dinov2" in s.teachers and not s.teacher_checkpoint:
+        raise UserError("study teacher dinov2 needs --teacher-checkpoint PATH.pth (DINOv2 weights)")
+    if s.student_checkpoint and not s.teacher_checkpoint:
+        raise UserError("--student-checkpoint without --teacher-checkpoint: give both DINOv2 checkpoints")
+    for flag, path in (("--teacher-checkpoint", s.teacher_checkpoint), ("--student-checkpoint",
+                                                                        s.student_checkpoint)):
+        if path and not Path(path).is_file():
+            raise UserError(f"{flag} {path}: checkpoint file not found")
 
 
 def run_study(
@@ -292,26 +403,22 @@ def run_study(
     ``make_corpora`` replaces the simulator (tests use small analytic corpora to stay within seconds)."""
     s = settings
     out = Path(out)
-    if s.train_scenes < 1 or s.val_scenes < 1 or s.frames < 1:
-        raise UserError("a study needs at least one train scene, one val scene and one frame")
+    _check_settings(s)
     rigs = _rig_names(s.rigs)
     mixes = list(s.mixes) or [tuple(rigs)]
     for mix in mixes:
         parse_mix("+".join(mix), rigs)
     probe_cfg = downstream_config(s.probe, list(s.probe_overrides) + [f"seed={s.seed}"])
+    if make_corpora is None:
+        check_disk_space(s, out)
     if probe_cfg.threads:
         torch.set_num_threads(probe_cfg.threads)
     out.mkdir(parents=True, exist_ok=True)
     seconds: dict[str, float] = {}
     tic = time.perf_counter()
     train_root, val_root = out / "corpora" / "train", out / "corpora" / "val"
-    log.info(
-        "study: generating %d train + %d val scenes x %d frames for %s",
-        s.train_scenes,
-        s.val_scenes,
-        s.frames,
-        ", ".join(rigs),
-    )
+    log.info("study: generating %d train + %d val scenes x %d frames for %s", s.train_scenes,
+             s.val_scenes, s.frames, ", ".join(rigs))  # fmt: skip
     make = make_corpora or _generate_split
     gen_s = _scaled_rigs(s, out) if make_corpora is None else s
     gen = {
@@ -324,62 +431,139 @@ def run_study(
         tic = time.perf_counter()
         verified = _verify_corpora({"train": train_root, "val": val_root}, rigs)
         seconds["verify"] = time.perf_counter() - tic
-    pre_overrides = [*s.pretrain_overrides, f"seed={s.seed}"]
-    backbones: dict[str, Backbone] = {"random-init": load_backbone(None, s.pretrain, overrides=pre_overrides)}
     tic = time.perf_counter()
-    for mix in mixes:
-        name = _mix_name(mix, rigs)
-        log.info("study: pretraining on %s", name)
-        run_dir = _pretrain(s, [train_root / r for r in mix], out / "pretrain" / name)
-        backbones[f"pretrained ({name})"] = load_backbone(run_dir)
+    backbones = _backbones(s, rigs, mixes, train_root, out)
     seconds["pretrain"] = time.perf_counter() - tic
     tic = time.perf_counter()
-    geometry = backbones["random-init"].geometry
-    trains = {
-        r: open_labelled(
-            CorpusSpec("nuscenes", str(train_root / r), name=r),
-            geometry,
-            s.classes,
-            s.probe_rig,
-            what="train",
-        )
-        for r in rigs
-    }
-    vals = {
-        r: open_labelled(
-            CorpusSpec("nuscenes", str(val_root / r), name=r), geometry, s.classes, s.probe_rig, what="val"
-        )
-        for r in rigs
-    }
-    for name, b in backbones.items():
-        if b.geometry != geometry:
+    geometry = backbones[RANDOM_INIT][0].geometry
+    for name, group in backbones.items():
+        if any(b.geometry != geometry for b in group):
             raise UserError(f"backbone {name}: its data geometry differs from the random-init one")
-    runs = {name: _probe_matrix(b, trains, vals, probe_cfg, s.probe_seeds) for name, b in backbones.items()}
-    miou = {
-        n: {a: {b: float(np.mean(v)) for b, v in row.items()} for a, row in m.items()}
-        for n, m in runs.items()
-    }
+
+    def corpus(root: Path, rig: str, what: str) -> LabelledCorpus:
+        spec = CorpusSpec("nuscenes", str(root / rig), name=rig)
+        return open_labelled(spec, geometry, s.classes, s.probe_rig, what=what)
+
+    trains = {r: corpus(train_root, r, "train") for r in rigs}
+    vals = {r: corpus(val_root, r, "val") for r in rigs}
+    scenes, scene_index = _val_scenes(vals)
+    scene_cms = {
+        name: np.stack([
+            _probe_matrix(b, trains, vals, scene_index, len(scenes), probe_cfg, s.probe_seeds) for b in group
+        ])
+        for name, group in backbones.items()
+    }  # fmt: skip
     seconds["probe"] = time.perf_counter() - tic
-    result = StudyResult(
-        out,
-        rigs,
-        list(backbones),
-        miou,
-        runs,
-        seconds,
-        {
-            "settings": asdict(s),
-            "command": command,
-            "generate": gen,
-            "verify": verified,
-            "train_samples": {r: len(c) for r, c in trains.items()},
-            "val_samples": {r: len(c) for r, c in vals.items()},
-            "backbones": {n: b.source for n, b in backbones.items()},
-            "probe_config": probe_cfg.to_dict(),
-        },
-    )
+    tic = time.perf_counter()
+    boot = bootstrap_study(scene_cms, scenes, s.bootstrap_draws, s.seed)
+    distances = None
+    if make_corpora is None or len(rigs) > 1:
+        distances = rig_distances({r: val_root / r for r in rigs}, max_frames=s.distance_frames)
+    seconds["analysis"] = time.perf_counter() - tic
+    result = _result(s, out, rigs, backbones, scene_cms, boot, distances, seconds)
+    result.info.update(command=command, generate=gen, verify=verified, probe_config=probe_cfg.to_dict(),
+                       train_samples={r: len(c) for r, c in trains.items()},
+                       val_samples={r: len(c) for r, c in vals.items()})  # fmt: skip
     write_report(result)
     return result
+
+
+def _backbones(
+    s: StudySettings, rigs: list[str], mixes: list[tuple[str, ...]], train_root: Path, out: Path
+) -> dict[str, list[Backbone]]:
+    """The random-init baseline and every pretrained row, one backbone per pretraining seed."""
+    seeds = [s.seed + p for p in range(s.pretrain_seeds)]
+    base = [load_backbone(None, s.pretrain, overrides=[*s.pretrain_overrides, f"seed={x}"]) for x in seeds]
+    rows: dict[str, list[Backbone]] = {RANDOM_INIT: base}
+    for teacher in s.teacher_rows():
+        for mix in mixes:
+            mix_name = _mix_name(mix, rigs)
+            group = []
+            for seed in seeds:
+                folder = out / "pretrain" / teacher / mix_name
+                if s.pretrain_seeds > 1:
+                    folder = folder / f"seed{seed}"
+                log.info("study: pretraining on %s, %s, seed %d", mix_name, TEACHER_ROWS[teacher], seed)
+                run_dir = _pretrain(s, [train_root / r for r in mix], folder, teacher, seed)
+                group.append(load_backbone(run_dir))
+            rows[backbone_name(mix_name, teacher)] = group
+    return rows
+
+
+def _result(
+    s: StudySettings,
+    out: Path,
+    rigs: list[str],
+    backbones: dict[str, list[Backbone]],
+    scene_cms: dict[str, np.ndarray],
+    boot: SceneBootstrap,
+    distances: RigDistances | None,
+    seconds: dict[str, float],
+) -> StudyResult:
+    """Point estimates, per-probe-seed matrices (averaged over pretraining seeds) and provenance."""
+    miou, runs = {}, {}
+    for name, cms in scene_cms.items():
+        per_seed = miou_of(cms.sum(axis=4)).mean(axis=0)  # (K, A, B)
+        miou[name] = {a: {b: float(boot.point[name][i, j]) for j, b in enumerate(rigs)}
+                      for i, a in enumerate(rigs)}  # fmt: skip
+        runs[name] = {a: {b: [float(v) for v in per_seed[:, i, j]] for j, b in enumerate(rigs)}
+                      for i, a in enumerate(rigs)}  # fmt: skip
+    teachers = {RANDOM_INIT: "none (random initialisation)"}
+    for name, group in backbones.items():
+        if name != RANDOM_INIT:
+            teachers[name] = _teacher_of(group[0])
+    info = {
+        "settings": asdict(s),
+        "backbones": {n: [b.source for b in g] for n, g in backbones.items()},
+        "teachers": teachers,
+        "val_scenes": boot.scenes,
+    }
+    return StudyResult(out, rigs, list(backbones), miou, runs, seconds, info, boot, distances)
+
+
+def _teacher_of(b: Backbone) -> str:
+    """The teacher a pretrained backbone was distilled from, as its run named it."""
+    from tolid.train.teachers import teacher_label
+
+    mcfg = replace(b.model.cfg, teacher_checkpoint=b.config.get("model", {}).get("teacher_checkpoint"))
+    return teacher_label(b.config.get("teacher_kind", "random"), mcfg)
+
+
+BYTES_PER_RAY = 48
+"""Stored bytes per LiDAR ray of a keyframe (points, sim arrays, labels), an upper estimate."""
+BYTES_PER_PIXEL = 4
+"""Stored bytes per camera pixel of a keyframe (JPEG, depth, class and instance PNGs), an upper estimate."""
+
+
+def study_disk_bytes(s: StudySettings) -> int:
+    """Upper estimate of the bytes a study's corpora take (every frame a keyframe), plus 200 MB of runs."""
+    from tolid_sim.spec import load_rig
+
+    scale = s.camera_scale or 1.0
+    per_frame = 0
+    for r in s.rigs:
+        rig = load_rig(r)
+        per_frame += BYTES_PER_RAY * sum(lidar.rays_per_sweep for lidar in rig.lidars)
+        per_frame += int(BYTES_PER_PIXEL * scale**2 * sum(c.size[0] * c.size[1] for c in rig.cameras))
+    return per_frame * s.frames * (s.train_scenes + s.val_scenes) + 200 * 2**20
+
+
+def check_disk_space(s: StudySettings, out: Path) -> None:
+    """One-line UserError when the disk of ``out`` has less free space than the study needs."""
+    import shutil
+
+    probe = out
+    while not probe.exists():
+        probe = probe.parent
+    free = shutil.disk_usage(probe).free
+    need = study_disk_bytes(s)
+    done = (out / "corpora").is_dir()
+    if free < need and not done:
+        raise UserError(
+            f"study --out {out}: needs about {need / 2**30:.1f} GiB of free disk, {free / 2**30:.1f} GiB "
+            "are free there; free some space or choose --out on another disk (or fewer --train-scenes, "
+            "--val-scenes, --frames)"
+        )
 
 
 def command_line() -> str:

@@ -2,7 +2,11 @@
 
     tolid study --rig nuscenes --rig semantickitti --rig pandasetgt --scene urban --out STUDY
                 [--config tiny|paper] [--train-scenes N] [--val-scenes N] [--frames N] [--mix all|RIG+RIG ...]
-                [--seed S] [--workers W]
+                [--seed S] [--workers W] [--teacher random|oracle ...] [--pretrain-seeds P]
+                [--teacher-checkpoint PATH.pth --student-checkpoint PATH.pth]
+
+Rows: the random-init backbone, and one pretrained backbone per teacher (default: ``random``, a seeded
+random ViT, and ``oracle``, simulator labels) and mix; with DINOv2 checkpoints a ``dinov2`` row too.
 
 Ablations apply to every backbone of the study (random-init included) through the pretraining
 configuration: ``--pretrain-set model.lift=naive`` (naive instead of masked bilinear lifting) and
@@ -35,7 +39,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--config",
         default="tiny",
         choices=sorted(STUDY_PRESETS),
-        help="study size: tiny (CPU, minutes) or paper (default tiny)",
+        help="study size: tiny (CPU, minutes), small (CPU, under 75 min on 2 cores; resolves 2-point "
+        "effects) or paper (default tiny)",
     )
     parser.add_argument("--train-scenes", type=int, default=None, help="train scenes (preset default)")
     parser.add_argument("--val-scenes", type=int, default=None, help="held-out val scenes (preset default)")
@@ -50,6 +55,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--classes", default=None, help="class set of the probes (default nuscenes16)")
     parser.add_argument("--seed", type=int, default=None)
     parser.add_argument("--workers", type=int, default=None, help="generator worker processes")
+    parser.add_argument(
+        "--teacher",
+        action="append",
+        default=None,
+        choices=["random", "oracle"],
+        help="teacher of a pretrained row (repeat; default: random and oracle)",
+    )
+    parser.add_argument("--teacher-checkpoint", metavar="PATH.pth", help="DINOv2 teacher: adds a dinov2 row")
+    parser.add_argument("--student-checkpoint", metavar="PATH.pth", help="DINOv2 weights of the student")
+    parser.add_argument("--pretrain-seeds", type=int, default=None, help="pretrainings per row (default 1)")
     parser.add_argument(
         "--pretrain-set",
         action="append",
@@ -76,7 +91,10 @@ def run(args: argparse.Namespace) -> int:
     changes: dict = {}
     if args.rig:
         changes["rigs"] = tuple(args.rig)
-    for key in ("scene", "train_scenes", "val_scenes", "frames", "classes", "seed", "workers"):
+    if args.teacher:
+        changes["teachers"] = tuple(dict.fromkeys(args.teacher))
+    for key in ("scene", "train_scenes", "val_scenes", "frames", "classes", "seed", "workers",
+                "teacher_checkpoint", "student_checkpoint", "pretrain_seeds"):  # fmt: skip
         value = getattr(args, key)
         if value is not None:
             changes[key] = value

@@ -41,25 +41,38 @@ def test_minimal_study_writes_complete_report(tmp_path: Path):
     )  # fmt: skip
     out = tmp_path / "study"
     result = run_study(s, out, "tolid study (test)")
-    assert result.backbones == ["random-init", "pretrained (all)"]
+    assert result.backbones == [
+        "random-init",
+        "pretrained (all, random teacher)",
+        "pretrained (all, oracle teacher)",
+    ]
     for name in result.backbones:
         m = result.matrix(name)
         assert m.shape == (2, 2) and ((m >= 0) & (m <= 1)).all()
         assert result.seed_matrices(name).shape == (2, 2, 2)
     report = (out / "report.md").read_text()
-    for text in ("## Verdict", "## random-init", "## pretrained (all)", "minus random-init", "heatmap.png",
-                 "| **nuscenes** |", "| **semantickitti** |", "Command: `tolid study (test)`", "Wall time",
-                 "- whole matrix: ", "- in-domain ", "- cross-sensor ", "2 paired probe seeds"):  # fmt: skip
+    for text in ("## Verdict", "## random-init", "## pretrained (all, oracle teacher)", "minus random-init",
+                 "heatmap.png", "| **nuscenes** |", "| **semantickitti** |", "Command: `tolid study (test)`",
+                 "Wall time", "- whole matrix: ", "- in-domain ", "- cross-sensor ", "2 probe seeds averaged",
+                 "oracle (simulator labels)", "pretrained (all, oracle teacher) vs pretrained (all, random "
+                 "teacher)", "95 % interval", "bootstrap over the 1 val scenes",
+                 "## Transfer against sensor distance", "Spearman"):  # fmt: skip
         assert text in report, text
-    assert any(v in report for v in ("Pretraining helped", "Pretraining hurt", "No clear effect"))
+    assert (out / "transfer_vs_distance.png").stat().st_size > 1000
     assert (out / "heatmap.png").stat().st_size > 1000
     record = json.loads((out / "results.json").read_text())
-    assert set(record["miou"]) == set(result.backbones) and "miou_per_seed" in record
+    assert set(record["miou"]) == set(result.backbones) and "miou_per_probe_seed" in record
+    assert set(record["miou_intervals"]) == set(result.backbones)
+    assert record["teachers"]["pretrained (all, oracle teacher)"] == "oracle (simulator labels)"
+    assert record["distances"]["chamfer_m"][0][1] > 0
     for split in ("train", "val"):
         for rig in s.rigs:
             assert json.loads((out / "corpora" / split / rig / "manifest.json").read_text())["complete"]
     assert (out / "rigs" / "nuscenes.yaml").is_file()  # the camera-scaled rig actually generated
-    assert (out / "pretrain" / "all" / "checkpoints").is_dir()
+    assert (out / "pretrain" / "oracle" / "all" / "checkpoints").is_dir()
+    assert json.loads((out / "pretrain" / "oracle" / "all" / "run.json").read_text())["teacher"] == (
+        "oracle (simulator labels)"
+    )
     # every generated corpus passed `tolid-sim verify`, and the report says so with its figures
     assert sorted(record["verify"]) == [
         "train/nuscenes",
@@ -73,7 +86,7 @@ def test_minimal_study_writes_complete_report(tmp_path: Path):
     # a rerun reuses the corpora and the finished pretraining, and gives the same matrices
     again = run_study(s, out, None)
     assert again.miou == result.miou
-    assert again.seconds["generate"] < result.seconds["generate"]
+    assert again.info["generate"]["train"] == {"skipped": True}
     # a corpus damaged after generation stops the study, naming the corpus and the file
     cloud = next((out / "corpora" / "val" / "semantickitti" / "samples").rglob("*.pcd.bin"))
     cloud.write_bytes(cloud.read_bytes()[:-7])
