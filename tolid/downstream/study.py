@@ -150,8 +150,8 @@ STUDY_PRESETS: dict[str, StudySettings] = {
         camera_scale=0.25,
     ),
     "small": StudySettings(
-        train_scenes=8,
-        val_scenes=8,
+        train_scenes=10,
+        val_scenes=12,
         frames=6,
         pretrain="tiny",
         pretrain_overrides=(
