@@ -10,7 +10,7 @@ from pathlib import Path
 from tolid_sim.errors import UserError
 
 from .backbone import Backbone, load_backbone
-from .config import DOWNSTREAM_PRESETS, DownstreamConfig, downstream_config
+from .config import DOWNSTREAM_PRESETS, DownstreamConfig, architecture_preset, downstream_config
 from .data import DEFAULT_RIG
 
 __all__ = ["add_common", "backbone_from_args", "config_from_args", "out_dir", "setup_logging"]
@@ -28,7 +28,9 @@ def add_common(parser: argparse.ArgumentParser) -> None:
         "--config",
         default="tiny",
         choices=sorted(DOWNSTREAM_PRESETS),
-        help="downstream optimisation preset, and the architecture with --random-init (default tiny)",
+        help="downstream optimisation preset (paper: ScaLR's probe, or with `tolid finetune` its finetuning "
+        "recipe for the --labels fraction; paper_finetune / paper_finetune100 name those explicitly), and "
+        "the architecture with --random-init (tiny or paper; default tiny)",
     )
     parser.add_argument("--out", metavar="DIR", help="results folder (default: RUN/<task>_<corpus>)")
     parser.add_argument(
@@ -68,12 +70,13 @@ def setup_logging() -> None:
 
 def backbone_from_args(args: argparse.Namespace) -> Backbone:
     if args.random_init:
-        return load_backbone(None, args.config, lift=args.lift, deep_op=args.deep_op)
+        return load_backbone(None, architecture_preset(args.config), lift=args.lift, deep_op=args.deep_op)
     return load_backbone(args.run, lift=args.lift, deep_op=args.deep_op)
 
 
-def config_from_args(args: argparse.Namespace) -> DownstreamConfig:
-    return downstream_config(args.config, args.overrides)
+def config_from_args(args: argparse.Namespace, preset: str | None = None) -> DownstreamConfig:
+    """``preset`` (default ``--config``) with the command line's ``key=value`` overrides."""
+    return downstream_config(preset or args.config, args.overrides)
 
 
 def out_dir(args: argparse.Namespace, task: str, corpus_root: str) -> Path:

@@ -1,8 +1,26 @@
 """Downstream settings: optimisation of probes, finetuning and adaptation heads, and the deployment geometry.
 
-Two presets mirror the pretraining ones: ``tiny`` (CPU, tests, the study) and ``paper`` (the ScaLR
-protocol: AdamW lr 1e-3, weight decay 3e-3, 20 epochs with 2 of warmup, batch 8, CE + Lovász). Any field
-can be overridden with ``key=value`` on the command line (values parsed as YAML).
+Presets (any field can be overridden with ``key=value`` on the command line, values parsed as YAML):
+
+- ``tiny``: CPU, tests, the study (probe and finetune alike).
+- ``paper``: ScaLR's linear probing (configs/downstream/*/WI_768_linprob.yaml): AdamW lr 1e-3, weight
+  decay 3e-3, 20 epochs with 2 of warmup, cosine to min lr 1e-5, batch 8, max 20000 points, CE + Lovász,
+  no layer decay, no drop-path.
+- ``paper_finetune``: ScaLR's label-efficient finetuning, 1 % and 10 % (nuscenes/WI_768_finetune_{1p,10p}
+  and semantic_kitti/WI_768_finetune_1p.yaml): lr 2e-3, weight decay 0, layer-wise lr decay 0.95,
+  WaffleIron drop-path 0.2, 45 epochs with 4 of warmup, cosine to 0, batch 8.
+- ``paper_finetune100``: ScaLR's full nuScenes finetuning (nuscenes/WI_768_finetune_100p.yaml): the same
+  with layer decay 0.99 and 25 epochs with 2 of warmup.
+
+``tolid finetune --config paper`` uses ``paper_finetune`` for 1 % / 10 % labels and ``paper_finetune100``
+for 100 % (:func:`finetune_preset`); ``tolid probe --config paper`` the probe recipe.
+
+Layer-wise decay (ScaLR ``finetune.py``, ``param_groups_lrd`` / ``get_layer_id_for_waffleiron``, after
+BEiT): with ``D`` WaffleIron layers, the embedding is layer 0, WaffleIron layer ``i`` (0-based: its
+SpatialMix and ChannelMix) is layer ``i + 1``, everything else (the segmentation head, and here the Frustum
+modules and the student ``G_phi``) is layer ``D + 1``; layer ``l``'s learning rate is
+``lr * layer_decay ** (D + 1 - l)`` (so the head keeps ``lr``, the embedding ``lr * decay ** (D + 1)``),
+1-D parameters take no weight decay, and the warmup-cosine factor multiplies every group alike.
 """
 
 from __future__ import annotations
@@ -16,7 +34,13 @@ import yaml
 
 from tolid_sim.errors import UserError
 
-__all__ = ["DownstreamConfig", "DOWNSTREAM_PRESETS", "downstream_config"]
+__all__ = [
+    "DownstreamConfig",
+    "DOWNSTREAM_PRESETS",
+    "downstream_config",
+    "finetune_preset",
+    "architecture_preset",
+]
 
 
 @dataclass(frozen=True)
@@ -26,7 +50,8 @@ class DownstreamConfig:
     Attributes:
         epochs: passes over the labelled split.
         batch_size: samples per optimiser step (their points are concatenated).
-        lr, min_lr: AdamW peak and final learning rate (linear warmup, cosine decay).
+        lr, min_lr: AdamW peak and final learning rate (linear warmup, cosine decay); every parameter group
+            follows the same factor, so a group starting at ``s * lr`` ends at ``s * min_lr``.
         warmup_epochs: warmup length in epochs (may be fractional; at most half of the run).
         weight_decay: AdamW weight decay.
         lovasz_weight: weight of the Lovász-softmax term next to cross-entropy.
@@ -35,7 +60,11 @@ class DownstreamConfig:
         augment: rotate / flip / scale the training points (recomputes the frozen features every epoch);
             off, frozen-backbone features are computed once and cached (``cache_features``).
         cache_features: keep frozen features in memory between epochs (only without augmentation).
-        backbone_lr_scale: finetuning learning rate of the pretrained parameters relative to ``lr``.
+        backbone_lr_scale: finetuning learning rate of the pretrained parameters relative to ``lr`` (on top
+            of the layer decay; 1 in the paper recipes).
+        layer_decay: finetuning layer-wise learning-rate decay (see the module docstring); None: none.
+        drop_path: finetuning stochastic-depth rate of every WaffleIron residual branch (ScaLR: 0.2; the
+            frozen backbone of probing and adaptation never drops).
         mlp_hidden: hidden width of the domain-adaptation MLP head (0: the feature width).
         seed: data order, head initialisation.
         threads: torch CPU threads (None: torch's default). The tiny preset uses 1: its layers are so small
@@ -47,7 +76,7 @@ class DownstreamConfig:
     epochs: int = 20
     batch_size: int = 8
     lr: float = 1e-3
-    min_lr: float = 1e-6
+    min_lr: float = 1e-5
     warmup_epochs: float = 2.0
     weight_decay: float = 3e-3
     lovasz_weight: float = 1.0
@@ -55,6 +84,8 @@ class DownstreamConfig:
     augment: bool = True
     cache_features: bool = False
     backbone_lr_scale: float = 0.1
+    layer_decay: float | None = None
+    drop_path: float = 0.0
     mlp_hidden: int = 0
     seed: int = 0
     threads: int | None = None
@@ -70,6 +101,8 @@ class DownstreamConfig:
             (self.weight_decay >= 0 and self.lovasz_weight >= 0, "weights must be >= 0"),
             (self.max_points is None or self.max_points > 0, "max_points must be positive or null"),
             (self.backbone_lr_scale > 0, "backbone_lr_scale must be positive"),
+            (self.layer_decay is None or 0 < self.layer_decay <= 1, "layer_decay must be in (0, 1] or null"),
+            (0 <= self.drop_path < 1, "drop_path must be in [0, 1)"),
             (self.mlp_hidden >= 0, "mlp_hidden must be >= 0"),
             (self.device in ("auto", "cpu", "cuda"), "device must be auto, cpu or cuda"),
         ]
@@ -90,8 +123,21 @@ class DownstreamConfig:
         return dataclasses.asdict(self)
 
 
+_SCALR_FINETUNE = DownstreamConfig(
+    epochs=45,
+    lr=2e-3,
+    min_lr=0.0,
+    warmup_epochs=4.0,
+    weight_decay=0.0,
+    backbone_lr_scale=1.0,
+    layer_decay=0.95,
+    drop_path=0.2,
+)
+
 DOWNSTREAM_PRESETS: dict[str, DownstreamConfig] = {
     "paper": DownstreamConfig(),
+    "paper_finetune": _SCALR_FINETUNE,
+    "paper_finetune100": dataclasses.replace(_SCALR_FINETUNE, epochs=25, warmup_epochs=2.0, layer_decay=0.99),
     "tiny": DownstreamConfig(
         epochs=20,
         batch_size=2,
@@ -104,6 +150,23 @@ DOWNSTREAM_PRESETS: dict[str, DownstreamConfig] = {
         log_every=20,
     ),
 }
+
+
+NULLABLE = ("max_points", "threads", "layer_decay")
+"""Numeric fields that also accept ``null``."""
+
+
+def finetune_preset(preset: str, percent: float) -> str:
+    """The finetuning recipe of ``preset`` for ``percent`` % labels: ``paper`` becomes
+    ``paper_finetune`` (1 %, 10 %) or ``paper_finetune100`` (100 %); any other name is kept."""
+    if preset != "paper":
+        return preset
+    return "paper_finetune100" if percent >= 100 else "paper_finetune"
+
+
+def architecture_preset(preset: str) -> str:
+    """The pretraining preset (``tiny`` / ``paper``) a downstream preset builds with ``--random-init``."""
+    return "paper" if preset.startswith("paper") else preset
 
 
 def downstream_config(preset: str = "tiny", overrides: list[str] | None = None) -> DownstreamConfig:
@@ -122,11 +185,13 @@ def downstream_config(preset: str = "tiny", overrides: list[str] | None = None) 
         except yaml.YAMLError:
             raise UserError(f"override {text!r}: cannot parse the value") from None
         default = getattr(cfg, key)
+        if key == "layer_decay" and default is None:
+            default = 1.0  # a number (or null) either way
         if isinstance(default, bool) and not isinstance(parsed, bool):
             raise UserError(f"override {text!r}: expected true or false")
         if isinstance(default, int | float) and not isinstance(default, bool):
             if not isinstance(parsed, int | float) or isinstance(parsed, bool):
-                if not (parsed is None and key in ("max_points", "threads")):
+                if not (parsed is None and key in NULLABLE):
                     raise UserError(f"override {text!r}: expected a number")
             elif isinstance(default, int) and key != "warmup_epochs" and isinstance(parsed, float):
                 raise UserError(f"override {text!r}: expected an integer")

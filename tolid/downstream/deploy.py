@@ -107,12 +107,10 @@ class MLPHead(nn.Module):
 
 
 def make_head(kind: str, in_channels: int, num_classes: int, hidden: int = 0) -> nn.Module:
-    """``linear``: :class:`~tolid.models.SegHead` (BatchNorm + 1x1 conv, zero-initialised, the ScaLR
-    linear probe); ``mlp``: :class:`MLPHead`; ``seg``: a SegHead, default initialisation (finetuning)."""
+    """``linear``: :class:`~tolid.models.SegHead` (BatchNorm + 1x1 conv, zero-initialised: the head ScaLR
+    re-initialises for linear probing and finetuning alike); ``mlp``: :class:`MLPHead` (adaptation)."""
     if kind == "linear":
         return SegHead(in_channels, num_classes, zero_init=True)
-    if kind == "seg":
-        return SegHead(in_channels, num_classes)
     if kind == "mlp":
         return MLPHead(in_channels, num_classes, hidden)
     raise ValueError(f"unknown head {kind!r}")

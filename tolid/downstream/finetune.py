@@ -1,8 +1,12 @@
-"""Label-efficient (1 %, 10 %) and full (100 %) finetuning of the whole deployment model.
+"""Label-efficient (1 %, 10 %) and full (100 %) finetuning of the whole deployment model (ScaLR's recipe).
 
-Every parameter the deployment path uses is trained (``L_theta``, Frustum modules, ``G_phi``) with
-``cfg.backbone_lr_scale x lr``, the segmentation head on ``[f_i || r_i]`` with ``lr``; CE + Lovász on
-the labelled split (:mod:`tolid.downstream.splits`), evaluated on the whole validation corpus.
+Every parameter the deployment path uses is trained (``L_theta``, Frustum modules, ``G_phi``) and a
+segmentation head on ``[f_i || r_i]``, re-initialised as ScaLR does for finetuning and probing alike
+(BatchNorm + zero-initialised 1x1 conv); CE + Lovász on the labelled split (:mod:`tolid.downstream.splits`),
+evaluated on the whole validation corpus. Learning rates (:func:`finetune_param_groups`): the head ``lr``,
+the pretrained parameters ``cfg.backbone_lr_scale x lr``, times the layer-wise decay when
+``cfg.layer_decay`` is set (:mod:`tolid.downstream.config`). ``cfg.drop_path`` is applied to every
+WaffleIron residual branch of the finetuned copy (ScaLR: 0.2).
 """
 
 from __future__ import annotations
@@ -11,6 +15,7 @@ import copy
 from pathlib import Path
 
 import torch
+from torch import nn
 
 from .backbone import Backbone
 from .config import DownstreamConfig
@@ -20,7 +25,7 @@ from .engine import evaluate, fit, load_batch
 from .results import TaskResult, write_results
 from .splits import choose_split, load_split, parse_fraction, save_split
 
-__all__ = ["run_finetune", "labelled_split"]
+__all__ = ["run_finetune", "labelled_split", "finetune_param_groups", "layer_id"]
 
 UNUSED_IN_DEPLOYMENT = ("student.mask_token", "student.patch_embed.", "projector.")
 """Parameters the deployment model never uses (kept frozen so that no optimiser state is wasted)."""
@@ -45,6 +50,53 @@ def labelled_split(
     return train.subset([train.indices[p] for p in positions]), percent
 
 
+def layer_id(name: str, depth: int) -> int:
+    """ScaLR's layer id of the deployment-model parameter ``name`` (``DeploymentModel.tolid`` names) for
+    a WaffleIron of ``depth`` layers: the embedding 0, ``backbone.layers.i`` ``i + 1``, anything else
+    (Frustum modules, student, head) ``depth + 1``."""
+    if name.startswith("backbone.embedding."):
+        return 0
+    if name.startswith("backbone.layers."):
+        return int(name.split(".")[2]) + 1
+    return depth + 1
+
+
+def finetune_param_groups(deploy: DeploymentModel, head: nn.Module, cfg: DownstreamConfig) -> list[dict]:
+    """AdamW parameter groups of finetuning (trainable parameters only), each with ``lr`` and
+    ``weight_decay`` and, for the record, ``name`` and ``layer``.
+
+    Without ``cfg.layer_decay``: the head at ``cfg.lr``, the rest at ``cfg.lr * cfg.backbone_lr_scale``.
+    With it (ScaLR ``param_groups_lrd``): parameter ``p`` of layer ``l`` (:func:`layer_id`) in a WaffleIron
+    of depth ``D`` gets ``cfg.lr * layer_decay ** (D + 1 - l)``, times ``backbone_lr_scale`` unless it
+    belongs to the head; 1-D parameters (norms, biases, LayerScale) take no weight decay.
+    """
+    if cfg.layer_decay is None:
+        return [
+            {"name": "head", "params": [p for p in head.parameters() if p.requires_grad], "lr": cfg.lr},
+            {
+                "name": "backbone",
+                "params": [p for p in deploy.parameters() if p.requires_grad],
+                "lr": cfg.lr * cfg.backbone_lr_scale,
+            },
+        ]
+    depth = deploy.tolid.cfg.wi_depth
+    named = [(f"head.{n}", p, True) for n, p in head.named_parameters()]
+    named += [(n, p, False) for n, p in deploy.tolid.named_parameters()]
+    groups: dict[str, dict] = {}
+    for name, p, is_head in named:
+        if not p.requires_grad:
+            continue
+        layer = depth + 1 if is_head else layer_id(name, depth)
+        no_decay = p.ndim == 1
+        key = f"{'head' if is_head else 'layer'}_{layer}_{'no_decay' if no_decay else 'decay'}"
+        if key not in groups:
+            lr = cfg.lr * cfg.layer_decay ** (depth + 1 - layer) * (1.0 if is_head else cfg.backbone_lr_scale)
+            wd = 0.0 if no_decay else cfg.weight_decay
+            groups[key] = {"name": key, "layer": layer, "params": [], "lr": lr, "weight_decay": wd}
+        groups[key]["params"].append(p)
+    return list(groups.values())
+
+
 def run_finetune(
     backbone: Backbone,
     train: LabelledCorpus,
@@ -55,13 +107,15 @@ def run_finetune(
     lift: str | None = None,
     split_file: str | Path | None = None,
 ) -> TaskResult:
-    """Finetune on the ``labels`` split of ``train``, evaluate on ``val``."""
+    """Finetune on the ``labels`` split of ``train``, evaluate on ``val`` (``cfg``: e.g. the
+    ``paper_finetune`` recipe, :func:`tolid.downstream.config.finetune_preset`)."""
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
     subset, percent = labelled_split(train, labels, out, split_file, cfg.seed)
     # a copy: finetuning must not change the backbone other tasks may still use
     dev = cfg.torch_device()
     model = copy.deepcopy(backbone.model).to(dev)
+    model.backbone.set_drop_path(cfg.drop_path)
     deploy = DeploymentModel(model, lift or backbone.model.cfg.lift, frozen=False)
     deploy.tolid.requires_grad_(True)
     for name, p in deploy.tolid.named_parameters():
@@ -69,7 +123,7 @@ def run_finetune(
             p.requires_grad_(False)
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(cfg.seed)
-        head = make_head("seg", deploy.out_channels, train.num_classes).to(dev)
+        head = make_head("linear", deploy.out_channels, train.num_classes).to(dev)
 
     def forward(positions: list[int], epoch: int):
         batch = load_batch(subset, positions, epoch, cfg)
@@ -77,10 +131,7 @@ def run_finetune(
         assert batch.labels is not None
         return head(feats.T.unsqueeze(0))[0].T, batch.labels.to(dev)
 
-    groups = [
-        {"params": list(head.parameters()), "lr": cfg.lr},
-        {"params": [p for p in deploy.parameters() if p.requires_grad], "lr": cfg.lr * cfg.backbone_lr_scale},
-    ]
+    groups = finetune_param_groups(deploy, head, cfg)
     records = fit(forward, [deploy, head], groups, len(subset), cfg, f"finetune {labels} {train.label}")
     cm = evaluate(deploy, head, val)
     info = {

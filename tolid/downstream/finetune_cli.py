@@ -1,12 +1,18 @@
 """``tolid finetune``: label-efficient (1 %, 10 %) or full finetuning of the deployment model.
 
 tolid finetune --run RUN --train nuscenes:DIR --val nuscenes:DIR [--labels 1%|10%|100%]
+               [--config tiny|paper|paper_finetune|paper_finetune100]
                [--split-file FILE] [--classes ...] [--rig nuscenes] [--out DIR] [key=value ...]
+
+``--config paper`` runs ScaLR's finetuning recipe for the fraction: ``paper_finetune`` (1 %, 10 %: 45
+epochs, lr 2e-3, layer decay 0.95, drop-path 0.2, weight decay 0, min lr 0) or ``paper_finetune100``
+(100 %: 25 epochs, layer decay 0.99); see :mod:`tolid.downstream.config`.
 """
 
 from __future__ import annotations
 
 import argparse
+import logging
 
 from tolid_sim.classes import CLASS_SETS
 
@@ -35,13 +41,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from .config import finetune_preset
     from .data import open_labelled
     from .finetune import run_finetune
     from .splits import parse_fraction
 
     setup_logging()
-    parse_fraction(args.labels)
-    cfg = config_from_args(args)
+    preset = finetune_preset(args.config, parse_fraction(args.labels))
+    if preset != args.config:
+        logging.getLogger("tolid.downstream").info("finetune %s: recipe %s", args.labels, preset)
+    cfg = config_from_args(args, preset)
     backbone = backbone_from_args(args)
     train = open_labelled(args.train, backbone.geometry, args.classes, args.rig, what="--train")
     val = open_labelled(args.val, backbone.geometry, train.class_set, args.rig, what="--val")

@@ -267,7 +267,9 @@ class WaffleIron(nn.Module):
         layer_norm: LayerNorm over channels instead of BatchNorm1d in the layers (ScaLR's WI-48-768).
         layer_scale_init: initial LayerScale value, or ``None`` for the official ``U(-1, 1)`` draw
             (:class:`LayerScale`).
-        drop_path: maximum stochastic-depth rate, linearly increasing with depth.
+        drop_path: stochastic-depth rate of every SpatialMix and ChannelMix residual branch, the same in
+            all layers as in the official WaffleIron (``WaffleIron(..., drop_path_prob)`` hands one rate to
+            every layer); :meth:`set_drop_path` changes it (finetuning: ScaLR's 0.2).
 
     Call :meth:`forward` for the whole backbone, or :meth:`prepare` / :meth:`embed` /
     :meth:`run_layers` to advance a few layers at a time.
@@ -293,11 +295,19 @@ class WaffleIron(nn.Module):
         self.register_buffer("fov_max", torch.tensor(g.fov_max, dtype=torch.float32), persistent=False)
         self.register_buffer("grid_size", torch.tensor(g.grid, dtype=torch.int64), persistent=False)
         self.embedding = PointEmbedding(in_channels, width)
-        rates = [drop_path * i / max(depth - 1, 1) for i in range(depth)]
         self.layers = nn.ModuleList(
-            WaffleIronLayer(width, i % len(PLANES), layer_norm, layer_scale_init, rate)
-            for i, rate in enumerate(rates)
+            WaffleIronLayer(width, i % len(PLANES), layer_norm, layer_scale_init, drop_path)
+            for i in range(depth)
         )
+
+    def set_drop_path(self, rate: float) -> None:
+        """Set the stochastic-depth rate of every layer's two residual branches to ``rate`` (in ``[0, 1)``);
+        it acts in training mode only."""
+        if not 0.0 <= rate < 1.0:
+            raise ValueError(f"drop-path rate must be in [0, 1), got {rate}")
+        for module in self.layers.modules():
+            if isinstance(module, DropPath):
+                module.prob = float(rate)
 
     def prepare(
         self, coords: Tensor, sample_idx: Tensor | None = None, num_samples: int | None = None
