@@ -141,7 +141,11 @@ def test_teacher_is_frozen_and_deterministic_init() -> None:
 def test_config_round_trip() -> None:
     cfg = TolidConfig.tiny(lift="naive")
     data = cfg.to_dict()
-    assert data["grids"] == {"fov_min": (-8.0, -8.0, -2.0), "fov_max": (8.0, 8.0, 2.0), "grid": (16, 16, 4)}
+    assert data["grids"] == {
+        "fov_min": (-32.0, -32.0, -4.0),
+        "fov_max": (32.0, 32.0, 6.0),
+        "grid": (64, 64, 10),
+    }
     data["grids"] = {k: list(v) for k, v in data["grids"].items()}  # as YAML gives it
     assert TolidConfig.from_dict(data) == cfg
     with pytest.raises(ValueError, match="unknown TolidConfig fields"):

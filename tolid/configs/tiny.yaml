@@ -1,6 +1,7 @@
 # tiny: CPU-sized TOLiD pretraining for tests, the demo and the benchmark (minutes on a laptop CPU).
-# Model: TolidConfig.tiny() - WaffleIron 4 layers x 32 (FOV +-8 m, z +-2 m), vitt14 student (32-d, 4 blocks),
-# vitm14 teacher (48-d), J = 2 stages (FA with 2 heads), 56 x 56 input = 4 x 4 tokens, kNN k = 4.
+# Model: TolidConfig.tiny() - WaffleIron 4 layers x 32 (FOV +-32 m, z -4..6 m, 1 m cells; points outside
+# are cropped), vitt14 student (32-d, 4 blocks), vitm14 teacher (48-d), J = 2 stages (FA with 2 heads),
+# 56 x 56 input = 4 x 4 tokens, kNN k = 4.
 name: tiny
 model:
   preset: tiny

@@ -4,9 +4,11 @@ An item is built from ``(corpus, sample index, seed)`` alone (the key a
 :class:`~tolid.data.mixing.MixedBatchSampler` yields), so the data order and every random draw are a
 function of the run seed, which makes resuming exact and loader workers interchangeable:
 
-1. read the sample; augment the points (:mod:`tolid.data.augment`) and update the calibrations;
-2. voxelise the augmented points (one point per ``voxel_size`` voxel, :func:`~tolid.data.voxel.voxelize`)
-   and keep at most ``max_points`` of them, those nearest a random point;
+1. read the sample; augment the points (:mod:`tolid.data.augment`) and update the calibrations; crop them
+   to the WaffleIron field of view (``fov``, strictly inside on x, y and z with a 1e-4 m margin, as
+   WaffleIron / ScaLR ``Crop``): cropped points feed neither the backbone nor any view's incidences;
+2. voxelise the augmented, cropped points (one point per ``voxel_size`` voxel,
+   :func:`~tolid.data.voxel.voxelize`) and keep at most ``max_points`` of them, those nearest a random point;
 3. features ``(intensity standardised per corpus, x, y, z, range)`` and the kNN graph (scipy cKDTree);
 4. pair with camera views (:func:`~tolid.data.pairing.pair_view`): in ``"one"`` mode one view drawn among
    those that see at least ``min_visible`` points (the paper's distillation), in ``"all"`` mode every view.
@@ -32,7 +34,7 @@ from .augment import AugmentParams, apply_augmentation, camera_from_augmented, s
 from .calib import FixedRig, ViewCalib, camera_views
 from .corpus import DEFAULT_CLASS_SET, CorpusSpec, intensity_stats, make_rig, open_checked
 from .pairing import PairedView, load_crop, load_label_crop, pair_view
-from .voxel import nearest_point_cap, voxelize
+from .voxel import crop_indices, nearest_point_cap, voxelize_cropped
 
 __all__ = ["PipelineConfig", "CorpusDataset", "MixedDataset", "Key", "open_datasets"]
 
@@ -46,6 +48,8 @@ class PipelineConfig:
 
     Attributes:
         voxel_size: voxel edge in metres (0.1).
+        fov: ``(fov_min, fov_max)`` of the WaffleIron grids (the model's ``grids``); points outside are
+            cropped after augmentation. None: no crop.
         max_points: cap on the voxelised points (nearest a random point), None for no cap.
         knn_k: neighbours per point (the model's ``knn_k``).
         img_size: side ``S`` of the model image in pixels (518 in the paper).
@@ -65,6 +69,7 @@ class PipelineConfig:
     """
 
     voxel_size: float = 0.1
+    fov: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None
     max_points: int | None = 20000
     knn_k: int = 16
     img_size: int = 518
@@ -123,12 +128,13 @@ class CorpusDataset:
         lidar = sample.lidar
         A = sample_augmentation(rng, cfg.augment) if cfg.augment is not None else np.eye(4)
         points = apply_augmentation(A, lidar.points)
-        keep, inverse = voxelize(points, cfg.voxel_size, rng if cfg.random_voxel else None)
+        inside = crop_indices(points, cfg.fov)
+        keep, inverse = voxelize_cropped(points, cfg.voxel_size, inside, rng if cfg.random_voxel else None)
         cap = nearest_point_cap(points[keep], cfg.max_points, rng) if cfg.max_points else None
         if cap is not None:
             remap = np.full(len(keep), -1, dtype=np.int64)
             remap[cap] = np.arange(len(cap))
-            keep, inverse = keep[cap], remap[inverse]
+            keep, inverse = keep[cap], np.where(inverse >= 0, remap[inverse], -1)
         if len(keep) < max(cfg.min_points, cfg.knn_k + 1):
             return None
         xyz = points[keep]

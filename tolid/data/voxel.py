@@ -1,4 +1,5 @@
-"""Voxelisation of a LiDAR sweep: one point per voxel, and every original point's voxel point.
+"""Voxelisation of a LiDAR sweep: one point per voxel, and every original point's voxel point; the crop
+to the WaffleIron field of view.
 
 Coordinates are metres in whatever frame the caller uses (the training pipeline voxelises the augmented
 LiDAR frame, so the voxel size is fixed in the units the network sees).
@@ -8,7 +9,50 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["voxelize", "nearest_point_cap"]
+__all__ = ["voxelize", "voxelize_cropped", "nearest_point_cap", "fov_mask", "crop_indices", "FOV_EPS"]
+
+FOV_EPS = 1e-4
+"""Margin (metres) of the field-of-view crop, as WaffleIron's and ScaLR's ``Crop(eps=1e-4)``."""
+
+
+def fov_mask(
+    points: np.ndarray,
+    fov_min: tuple[float, float, float],
+    fov_max: tuple[float, float, float],
+    eps: float = FOV_EPS,
+) -> np.ndarray:
+    """``(N,)`` bool: the point lies strictly inside the field of view on all three axes,
+    ``fov_min + eps < p < fov_max - eps`` (WaffleIron ``utils/transforms.py`` ``Crop``, dims (0, 1, 2)),
+    so that every kept point falls in a grid cell without clamping."""
+    pts = np.asarray(points)
+    lo = np.asarray(fov_min, dtype=np.float64) + eps
+    hi = np.asarray(fov_max, dtype=np.float64) - eps
+    return np.all((pts > lo) & (pts < hi), axis=1)
+
+
+def crop_indices(
+    points: np.ndarray,
+    fov: tuple[tuple[float, float, float], tuple[float, float, float]] | None,
+) -> np.ndarray | None:
+    """Indices of the points inside ``fov = (fov_min, fov_max)`` (:func:`fov_mask`), or None when every
+    point is inside (or there is no field of view): the caller keeps all points."""
+    if fov is None:
+        return None
+    inside = fov_mask(points, fov[0], fov[1])
+    return None if inside.all() else np.flatnonzero(inside).astype(np.int64)
+
+
+def voxelize_cropped(
+    points: np.ndarray, voxel_size: float, inside: np.ndarray | None, rng: np.random.Generator | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`voxelize` of ``points[inside]`` (all points when ``inside`` is None), expressed on the whole
+    sweep: ``keep`` indexes ``points``, and ``inverse (N,)`` is -1 for the points cropped away."""
+    if inside is None:
+        return voxelize(points, voxel_size, rng)
+    keep, inv = voxelize(points[inside], voxel_size, rng)
+    inverse = np.full(len(points), -1, dtype=np.int64)
+    inverse[inside] = inv
+    return inside[keep], inverse
 
 
 def voxelize(

@@ -36,6 +36,8 @@ class Geometry:
         min_depth: a point is seen by a camera only beyond this depth (metres).
         crop: crop of each view before the resize to ``S x S`` (``tight``, ``square``, ``full``).
         min_crop: minimum crop side in source pixels.
+        fov_min, fov_max: the WaffleIron grids' field of view (metres); points outside it are cropped from
+            the network input (:meth:`tolid.downstream.data.LabelledCorpus.item`).
     """
 
     voxel_size: float = 0.1
@@ -45,11 +47,17 @@ class Geometry:
     min_depth: float = 1.0
     crop: str = "tight"
     min_crop: int = 28
+    fov_min: tuple[float, float, float] = (-64.0, -64.0, -8.0)
+    fov_max: tuple[float, float, float] = (64.0, 64.0, 8.0)
 
     @property
     def grid_hw(self) -> tuple[int, int]:
         side = self.img_size // self.patch_size
         return side, side
+
+    @property
+    def fov(self) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+        return self.fov_min, self.fov_max
 
     @classmethod
     def from_pretrain(cls, cfg: PretrainConfig) -> Geometry:
@@ -63,6 +71,8 @@ class Geometry:
             d.min_depth,
             d.crop,
             d.min_crop,
+            tuple(float(v) for v in m.grids.fov_min),  # type: ignore[arg-type]
+            tuple(float(v) for v in m.grids.fov_max),  # type: ignore[arg-type]
         )
 
 

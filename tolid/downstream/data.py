@@ -7,13 +7,21 @@ pretraining pipeline's pieces (:func:`~tolid.data.voxel.voxelize`, :func:`~tolid
 :class:`~tolid.data.calib.FixedRig`, :func:`~tolid.data.collate.collate`):
 
 1. read the sweep; map its raw labels to the class set (``IGNORE_INDEX`` elsewhere);
-2. optionally augment (training), voxelise at ``voxel_size`` (first point per voxel without augmentation),
-   optionally cap the voxels (training only);
+2. optionally augment (training), crop to the WaffleIron field of view (``geometry.fov``: strictly inside
+   on x, y and z with a 1e-4 m margin, as WaffleIron / ScaLR ``Crop``, in training and evaluation alike),
+   voxelise at ``voxel_size`` (first point per voxel without augmentation), optionally cap the voxels
+   (training only);
 3. features ``(intensity standardised per corpus, x, y, z, range)``, kNN graph;
 4. project into every rig view (``all`` views, images never loaded).
 
 Unlike pretraining, a sample is never replaced: evaluation covers every sample of the split, and a
 sample no view sees simply has no lifted tokens (zeros).
+
+Cropped points feed neither the backbone nor any view's incidences. In training they carry no label
+(``labels`` are the kept voxels'). In evaluation every original point is still scored, as in WaffleIron /
+ScaLR (``upsample = kdtree.query(pc_orig)`` on the cropped, voxelised cloud): a cropped point takes the
+prediction of its nearest kept voxel point (``inverse``); :meth:`LabelledCorpus.cropped_fraction` reports
+their share of the labelled points.
 """
 
 from __future__ import annotations
@@ -27,7 +35,7 @@ from tolid.data.augment import AugmentParams, apply_augmentation, camera_from_au
 from tolid.data.calib import FixedRig
 from tolid.data.corpus import DEFAULT_CLASS_SET, CorpusSpec, intensity_stats
 from tolid.data.pairing import pair_view
-from tolid.data.voxel import nearest_point_cap, voxelize
+from tolid.data.voxel import crop_indices, fov_mask, nearest_point_cap, voxelize_cropped
 from tolid.models.waffleiron import knn_indices
 from tolid_sim.classes import CLASS_SETS, IGNORE_INDEX, label_map
 from tolid_sim.errors import UserError
@@ -114,9 +122,11 @@ class LabelledCorpus:
         """Sample ``self.indices[pos]`` as a :func:`tolid.data.collate.collate` item.
 
         ``rng`` drives augmentation, the voxel representative and the cap; None (evaluation) keeps the
-        first point of each voxel and every voxel. Keys: ``coords (M, 3)``, ``feats (M, 5)``,
-        ``knn (M, k)``, ``labels (M,)`` (voxel labels), ``point_labels (N,)`` (full resolution),
-        ``inverse (N,)`` (voxel row of each original point; -1 where capped away), ``keep``, ``views``.
+        first point of each voxel and every voxel. Points outside ``geometry.fov`` are cropped before
+        voxelisation. Keys: ``coords (M, 3)``, ``feats (M, 5)``, ``knn (M, k)``, ``labels (M,)`` (voxel
+        labels), ``point_labels (N,)`` (full resolution), ``inverse (N,)`` (voxel row of each original
+        point; in training -1 where capped or cropped away, in evaluation the nearest kept voxel point for
+        a cropped point), ``keep``, ``views``, ``cropped`` (number of original points outside the FOV).
         """
         g = self.geometry
         index = self.indices[pos]
@@ -128,13 +138,15 @@ class LabelledCorpus:
             raise UserError(f"{self.spec.root}: sample {sample.token} has no point labels")
         A = sample_augmentation(rng, augment) if (augment is not None and rng is not None) else np.eye(4)
         points = apply_augmentation(A, lidar.points)
-        keep, inverse = voxelize(points, g.voxel_size, rng)
+        inside = crop_indices(points, g.fov)
+        cropped = 0 if inside is None else len(points) - len(inside)
+        keep, inverse = voxelize_cropped(points, g.voxel_size, inside, rng)
         if max_points is not None and rng is not None:
             cap = nearest_point_cap(points[keep], max_points, rng)
             if cap is not None:
                 remap = np.full(len(keep), -1, dtype=np.int64)
                 remap[cap] = np.arange(len(cap))
-                keep, inverse = keep[cap], remap[inverse]
+                keep, inverse = keep[cap], np.where(inverse >= 0, remap[inverse], -1)
         xyz = np.ascontiguousarray(points[keep], dtype=np.float32)
         mean, std = self.intensity
         inten = (np.asarray(lidar.intensity, np.float32)[keep] - mean) / std
@@ -142,10 +154,16 @@ class LabelledCorpus:
         point_labels = self.lut[np.asarray(lidar.labels, dtype=np.int64)].astype(np.int64)
         if len(xyz) <= g.knn_k:
             raise UserError(
-                f"{self.spec.root}: sample {sample.token} has {len(xyz)} voxels, too few for the "
+                f"{self.spec.root}: sample {sample.token} has {len(xyz)} voxels inside the field of view "
+                f"{g.fov_min}..{g.fov_max} m ({cropped} of {len(points)} points outside), too few for the "
                 f"k={g.knn_k} neighbourhood graph"
             )
         knn = knn_indices(xyz, g.knn_k).numpy()
+        if rng is None and cropped:  # evaluation: a cropped point takes its nearest kept point's prediction
+            from scipy.spatial import cKDTree
+
+            outside = np.flatnonzero(inverse < 0)
+            inverse[outside] = cKDTree(xyz).query(points[outside], k=1)[1]
         views = []
         for calib in self.rig.views(sample):
             view = pair_view(
@@ -173,7 +191,25 @@ class LabelledCorpus:
             "point_labels": point_labels,
             "T_aug_from_lidar": A,
             "views": views,
+            "cropped": cropped,
         }
+
+    def cropped_fraction(self, max_samples: int | None = None) -> tuple[int, int]:
+        """``(outside, labelled)``: labelled points (class-set labels != ignore) outside ``geometry.fov``
+        (unaugmented), and all labelled points, over the split or ``max_samples`` samples spread across it."""
+        picks = range(len(self.indices))
+        if max_samples is not None and len(self.indices) > max_samples:
+            picks = np.unique(np.linspace(0, len(self.indices) - 1, max_samples).round().astype(int))
+        outside = labelled = 0
+        for pos in picks:
+            lidar = self.reader.sample(self.indices[int(pos)]).lidar
+            if lidar.labels is None or lidar.points is None:
+                continue
+            valid = self.lut[np.asarray(lidar.labels, dtype=np.int64)] != IGNORE_INDEX
+            inside = fov_mask(np.asarray(lidar.points), *self.geometry.fov)
+            outside += int((valid & ~inside).sum())
+            labelled += int(valid.sum())
+        return outside, labelled
 
     def count_labelled(self, max_samples: int | None = None) -> int:
         """Labelled points (class-set labels != ignore) over the split, or over ``max_samples`` samples

@@ -6,7 +6,10 @@ training points. AdamW, linear warmup then cosine decay per optimiser step
 from ``numpy`` generators ``[seed, e]`` and ``[seed, e, pos]``, so a run is reproducible.
 
 Evaluation accumulates one :class:`~tolid.metrics.ConfusionMatrix` over the whole split at full
-resolution: every original point takes the prediction of its voxel (``pred[inverse]``).
+resolution: every original point takes the prediction of its voxel (``pred[inverse]``). Points outside the
+WaffleIron field of view are cropped from the network input but still scored, as in WaffleIron / ScaLR
+validation: they take the prediction of their nearest kept voxel point (:mod:`tolid.downstream.data`), so
+the matrix counts every labelled point of the split.
 """
 
 from __future__ import annotations
@@ -58,7 +61,9 @@ ForwardFn = Callable[[list[int], int], tuple[Tensor, Tensor]]
 @dataclass
 class CachedSample:
     """Frozen features of one sample: ``feats (M, C)`` float32 per voxel, ``labels (M,)`` voxel labels,
-    ``inverse (N,)`` voxel row of every original point (-1: capped away), ``point_labels (N,)``."""
+    ``inverse (N,)`` voxel row of every original point, ``point_labels (N,)``. In an evaluation cache every
+    point has a row (a point cropped by the field of view: its nearest kept voxel point); in a training cache
+    -1 marks points capped or cropped away (never scored)."""
 
     feats: Tensor
     labels: Tensor

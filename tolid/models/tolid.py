@@ -78,14 +78,15 @@ class TolidConfig:
 
     @classmethod
     def tiny(cls, **overrides: object) -> TolidConfig:
-        """CPU/test size: WaffleIron depth 4 width 32 (BatchNorm, LayerScale 1e-2; FOV +-8 m, z +-2 m,
-        16 x 16 x 4 cells), ``vitt14``
+        """CPU/test size: WaffleIron depth 4 width 32 (BatchNorm, LayerScale 1e-2; FOV +-32 m, z -4..6 m,
+        64 x 64 x 10 cells of 1 m: on the shipped rigs' urban sweeps it keeps every labelled point within
+        32 m of the sensor, and the grids cost little next to the points), ``vitt14``
         student (32-d, 4 blocks), ``vitm14`` teacher (48-d), ``J = 2``, 2 FA heads, 56 x 56 input
         (4 x 4 tokens), kNN ``k = 4``."""
         base: dict[str, object] = {
             "wi_depth": 4,
             "wi_width": 32,
-            "grids": WaffleIronGrids((-8.0, -8.0, -2.0), (8.0, 8.0, 2.0), (16, 16, 4)),
+            "grids": WaffleIronGrids((-32.0, -32.0, -4.0), (32.0, 32.0, 6.0), (64, 64, 10)),
             "wi_layer_norm": False,
             "wi_layer_scale_init": 1e-2,
             "knn_k": 4,

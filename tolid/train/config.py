@@ -139,9 +139,10 @@ class PretrainConfig(_Strict):
         aug = AugmentParams(a.rotate_z, a.flip_xy, a.scale) if (a.enabled and training) else None
         d = self.data
         return PipelineConfig(
-            voxel_size=d.voxel_size, max_points=d.max_points, knn_k=m.knn_k, img_size=m.img_size,
-            patch_size=VIT_CONFIGS[m.student].patch_size, min_depth=d.min_depth, crop=d.crop,
-            min_crop=d.min_crop, min_visible=d.min_visible, views="one", load_images=True,
+            voxel_size=d.voxel_size, fov=(m.grids.fov_min, m.grids.fov_max), max_points=d.max_points,
+            knn_k=m.knn_k, img_size=m.img_size, patch_size=VIT_CONFIGS[m.student].patch_size,
+            min_depth=d.min_depth, crop=d.crop, min_crop=d.min_crop, min_visible=d.min_visible, views="one",
+            load_images=True,
             load_oracle=self.teacher_kind == "oracle", augment=aug,
             random_voxel=training, min_points=d.min_points, max_retries=d.max_retries,
         )  # fmt: skip

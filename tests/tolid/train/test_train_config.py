@@ -50,7 +50,7 @@ def test_tiny_preset_and_overrides() -> None:
     m = cfg.tolid_config()
     assert m.wi_depth == 2 and m.student == "vitt14" and m.img_size == 56 and m.seed == 3
     resolved = cfg.resolved()
-    assert resolved["model"]["wi_depth"] == 2 and resolved["model"]["grids"]["grid"] == [16, 16, 4]
+    assert resolved["model"]["wi_depth"] == 2 and resolved["model"]["grids"]["grid"] == [64, 64, 10]
     again = load_config("tiny", ["max_steps=7", "lr=1e-3", "data.max_points=500", "model.wi_depth=2",
                                  "augment.scale=0", "seed=3"])  # fmt: skip
     assert config_diff(resolved, again.resolved()) == []
