@@ -76,8 +76,10 @@ def knn_indices_batched(points: np.ndarray | Tensor, k: int) -> Tensor:
 class WaffleIronGrids:
     """The field of view (metres) and the number of cells along each axis of the 2D plane grids.
 
-    ``cell = floor((p - fov_min) / (fov_max - fov_min) * grid)``, clamped to the grid; WI-48-768 (ScaLR):
-    FOV ``[-64, 64] x [-64, 64] x [-8, 8]`` m and ``(256, 256, 32)`` cells (0.5 m).
+    ``cell = floor((p - fov_min) / (fov_max - fov_min) * grid)``; WI-48-768 (ScaLR): FOV
+    ``[-64, 64] x [-64, 64] x [-8, 8]`` m and ``(256, 256, 32)`` cells (0.5 m). The data pipelines crop the
+    points outside the FOV (:func:`tolid.data.voxel.fov_mask`, as WaffleIron / ScaLR), so the clamp to the
+    grid in :meth:`WaffleIron.prepare` only guards callers that feed raw points.
     """
 
     fov_min: tuple[float, float, float] = (-64.0, -64.0, -8.0)
