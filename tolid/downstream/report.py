@@ -225,7 +225,13 @@ def write_report(result: StudyResult) -> Path:
         f"Uncertainty: 95 % percentile intervals of a paired bootstrap over the {len(boot.scenes)} val "
         f"scenes ({s.get('bootstrap_draws')} draws; pretraining seeds resampled too when there are "
         "several). They cover which scenes were drawn, the largest source of variation here; they do not "
-        "cover other scene recipes, other rigs or the gap to real data.",
+        "cover other scene recipes, other rigs or the gap to real data."
+        + (
+            f" With only {len(boot.scenes)} val scenes the bootstrap has few distinct draws: the intervals "
+            "are coarse and tend to be too narrow; use `--config small` for a study that resolves its effect."
+            if len(boot.scenes) < 5
+            else ""
+        ),
         "",
         "## Verdict",
         "",

@@ -150,9 +150,9 @@ STUDY_PRESETS: dict[str, StudySettings] = {
         camera_scale=0.25,
     ),
     "small": StudySettings(
-        train_scenes=10,
+        train_scenes=8,
         val_scenes=12,
-        frames=6,
+        frames=4,
         pretrain="tiny",
         pretrain_overrides=(
             "epochs=12",
