@@ -17,7 +17,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
 from PIL import Image
 
 from tolid_sim.camera import scale_rig
@@ -26,11 +25,10 @@ from tolid_sim.errors import UserError
 from tolid_sim.formats import io as fio
 from tolid_sim.generate import generate, make_job
 from tolid_sim.geometry import quat_to_matrix
-from tolid_sim.scene.recipe import load_recipe
 from tolid_sim.spec import dump_rig, load_rig
+from tolid_sim.testing import write_small_recipe
 from tolid_sim.verify import CHECKS, Thresholds, verify_corpus
 
-REPO = Path(__file__).resolve().parents[2]
 CAMERAS = ["CAM_BACK", "CAM_BACK_LEFT", "CAM_BACK_RIGHT", "CAM_FRONT", "CAM_FRONT_LEFT", "CAM_FRONT_RIGHT"]
 PROBLEM = re.compile(
     r"^(?P<root>.+): (?P<camera>CAM_[A-Z_]+|all cameras): (?P<figure>median \|LiDAR depth - image depth\|"
@@ -44,12 +42,7 @@ def clean(tmp_path_factory) -> Path:
     """The clean corpus (``.../nuscenes``); never modified by the tests."""
     d = tmp_path_factory.mktemp("gate")
     dump_rig(scale_rig(load_rig("nuscenes"), 0.25), d / "nuscenes.yaml")
-    recipe = load_recipe("urban").model_dump(mode="json")
-    recipe.update(name="urban_small", extent=[140.0, 140.0])
-    recipe["roads"]["block"] = [70.0, 70.0]
-    for asset in recipe["assets"]:
-        asset["file"] = str(REPO / "scenes" / asset["file"])
-    (d / "urban_small.yaml").write_text(yaml.safe_dump(recipe))
+    write_small_recipe(d)
     job = make_job([str(d / "nuscenes.yaml")], str(d / "urban_small.yaml"), 1, 4, seed=7, keyframe_every=2)
     generate(job, d / "out", workers=1, progress=False)
     return d / "out" / "nuscenes"

@@ -11,33 +11,19 @@ import json
 from pathlib import Path
 
 import pytest
-import yaml
 
 from tolid.downstream.study import STUDY_PRESETS, run_study
 from tolid_sim.errors import UserError
-from tolid_sim.scene.recipe import load_recipe
-
-REPO = Path(__file__).resolve().parents[3]
-
-
-def small_recipe(folder: Path) -> str:
-    """The urban recipe on a 140 m square with 70 m blocks (faster to build)."""
-    recipe = load_recipe("urban").model_dump(mode="json")
-    recipe.update(name="urban_small", extent=[140.0, 140.0])
-    recipe["roads"]["block"] = [70.0, 70.0]
-    for asset in recipe["assets"]:
-        asset["file"] = str(REPO / "scenes" / asset["file"])
-    path = folder / "urban_small.yaml"
-    path.write_text(yaml.safe_dump(recipe))
-    return str(path)
+from tolid_sim.testing import write_small_recipe
 
 
 def test_minimal_study_writes_complete_report(tmp_path: Path):
     tiny = STUDY_PRESETS["tiny"]
     s = dataclasses.replace(
-        tiny, rigs=("nuscenes", "semantickitti"), scene=small_recipe(tmp_path), train_scenes=1, val_scenes=1,
-        frames=1, workers=1, camera_scale=0.1, pretrain_overrides=(*tiny.pretrain_overrides, "max_steps=2"),
-        probe_overrides=("epochs=2",), probe_seeds=2,
+        tiny, rigs=("nuscenes", "semantickitti"), scene=str(write_small_recipe(tmp_path)), train_scenes=1,
+        val_scenes=1, frames=1, workers=1, camera_scale=0.1,
+        pretrain_overrides=(*tiny.pretrain_overrides, "max_steps=2"), probe_overrides=("epochs=2",),
+        probe_seeds=2,
     )  # fmt: skip
     out = tmp_path / "study"
     result = run_study(s, out, "tolid study (test)")

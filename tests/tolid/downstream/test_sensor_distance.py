@@ -8,7 +8,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
 
 from tolid.downstream.sensor_distance import (
     js_divergence,
@@ -22,8 +21,6 @@ from tolid_sim.errors import UserError
 from tolid_sim.formats.capture import FrameCapture, LidarCapture
 from tolid_sim.formats.nuscenes import NuScenesWriter
 from tolid_sim.geometry import make_transform, yaw_matrix
-
-REPO = Path(__file__).resolve().parents[3]
 
 
 def ring_frames(n_frames: int, seed: int = 0, scene: str = "ring-0000") -> list[FrameCapture]:
@@ -172,20 +169,15 @@ def test_pairing_skips_unmatched_and_refuses_none(tmp_path):
 def generated(tmp_path_factory) -> dict[str, Path]:
     """The nuScenes and SemanticKITTI LiDARs (cameras dropped) over the same small urban scene, 2 frames."""
     from tolid_sim.generate import generate, make_job
-    from tolid_sim.scene.recipe import load_recipe
     from tolid_sim.spec import dump_rig, load_rig
+    from tolid_sim.testing import write_small_recipe
 
     d = tmp_path_factory.mktemp("rigs")
     rigs = []
     for name in ("nuscenes", "semantickitti"):
         dump_rig(load_rig(name).model_copy(update={"cameras": []}), d / f"{name}.yaml")
         rigs.append(str(d / f"{name}.yaml"))
-    recipe = load_recipe("urban").model_dump(mode="json")
-    recipe.update(name="urban_small", extent=[140.0, 140.0])
-    recipe["roads"]["block"] = [70.0, 70.0]
-    for asset in recipe["assets"]:
-        asset["file"] = str(REPO / "scenes" / asset["file"])
-    (d / "urban_small.yaml").write_text(yaml.safe_dump(recipe))
+    write_small_recipe(d)
     job = make_job(rigs, str(d / "urban_small.yaml"), 1, 2, 3, "nuscenes", keyframe_every=1, frame_rate=2.0)
     generate(job, d / "out", workers=1, progress=False)
     return {"nuscenes": d / "out" / "nuscenes", "semantickitti": d / "out" / "semantickitti"}

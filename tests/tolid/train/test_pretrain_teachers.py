@@ -24,10 +24,9 @@ from tolid_sim.camera import scale_rig
 from tolid_sim.errors import UserError
 from tolid_sim.formats.nuscenes import sim_image_path
 from tolid_sim.generate import generate, make_job
-from tolid_sim.scene.recipe import load_recipe
 from tolid_sim.spec import dump_rig, load_rig
+from tolid_sim.testing import write_small_recipe
 
-REPO = Path(__file__).resolve().parents[3]
 FAST = ["progress=false", "threads=1", "max_steps=2", "data.num_workers=0"]
 
 
@@ -36,12 +35,7 @@ def sim_corpus(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """One small urban scene, 2 keyframes, through the nuScenes rig with cameras at 1/8 resolution."""
     d = tmp_path_factory.mktemp("sim")
     dump_rig(scale_rig(load_rig("nuscenes"), 0.125), d / "nuscenes.yaml")
-    recipe = load_recipe("urban").model_dump(mode="json")
-    recipe.update(name="urban_small", extent=[140.0, 140.0])
-    recipe["roads"]["block"] = [70.0, 70.0]
-    for asset in recipe["assets"]:
-        asset["file"] = str(REPO / "scenes" / asset["file"])
-    (d / "urban_small.yaml").write_text(yaml.safe_dump(recipe))
+    write_small_recipe(d)
     job = make_job([str(d / "nuscenes.yaml")], str(d / "urban_small.yaml"), 1, 2, 3, "nuscenes",
                    keyframe_every=1, frame_rate=2.0)  # fmt: skip
     generate(job, d / "corpus", workers=1, progress=False)

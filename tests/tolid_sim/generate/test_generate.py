@@ -11,15 +11,14 @@ import time
 from pathlib import Path
 
 import pytest
-import yaml
 
 from tolid_sim.camera import scale_rig
 from tolid_sim.errors import UserError
 from tolid_sim.formats import open_corpus
 from tolid_sim.generate import generate, make_job
 from tolid_sim.merge import merge
-from tolid_sim.scene.recipe import load_recipe
 from tolid_sim.spec import Noise, dump_rig, load_rig
+from tolid_sim.testing import write_small_recipe
 from tolid_sim.verify import verify_corpus
 
 REPO = Path(__file__).resolve().parents[3]
@@ -36,12 +35,7 @@ def inputs(tmp_path_factory) -> dict[str, str]:
         lidars = [lidar.model_copy(update={"noise": Noise(range_std_m=0.0)}) for lidar in rig.lidars]
         dump_rig(rig.model_copy(update={"lidars": lidars}), d / f"{name}.yaml")
         paths[name] = str(d / f"{name}.yaml")
-    recipe = load_recipe("urban").model_dump(mode="json")
-    recipe.update(name="urban_small", extent=[140.0, 140.0])
-    recipe["roads"]["block"] = [70.0, 70.0]
-    for asset in recipe["assets"]:
-        asset["file"] = str(REPO / "scenes" / asset["file"])
-    (d / "urban_small.yaml").write_text(yaml.safe_dump(recipe))
+    write_small_recipe(d)
     paths["recipe"] = str(d / "urban_small.yaml")
     return paths
 
