@@ -27,6 +27,8 @@ __all__ = ["write_report", "matrix_table", "call", "RESOLVE_POINTS"]
 RANDOM = "random-init"
 RESOLVE_POINTS = 2.0
 """The effect size (mIoU points) a study should resolve: its 95 % intervals narrower than +-2 points."""
+MIN_JUDGED_SCENES = 5
+"""Below this many val scenes the bootstrap has too few distinct draws for its intervals to be judged."""
 GROUP_TEXT = {
     "all": "whole matrix",
     "in_domain": "in-domain (probe trained and evaluated on the same rig)",
@@ -99,11 +101,15 @@ def _verdict_lines(key: str, d: dict[str, Any], boot: SceneBootstrap) -> list[st
     for g in GROUPS:
         lo, hi = d[f"{g}_interval"]
         half = (hi - lo) / 2 if np.isfinite(hi - lo) else float("nan")
-        resolved = "resolves" if np.isfinite(half) and half <= RESOLVE_POINTS else "does not resolve"
+        if len(boot.scenes) < MIN_JUDGED_SCENES:
+            resolved = f"too few val scenes ({len(boot.scenes)}) to judge what it resolves"
+        elif np.isfinite(half) and half <= RESOLVE_POINTS:
+            resolved = f"resolves a {RESOLVE_POINTS:.0f}-point effect"
+        else:
+            resolved = f"does not resolve a {RESOLVE_POINTS:.0f}-point effect"
         lines.append(
             f"- {GROUP_TEXT[g]}: {call(d[g], lo, hi)} ({_pct(d[g], True)} points, 95 % interval "
-            f"[{_pct(lo, True)}, {_pct(hi, True)}]; half-width {half:.1f}: {resolved} a "
-            f"{RESOLVE_POINTS:.0f}-point effect)"
+            f"[{_pct(lo, True)}, {_pct(hi, True)}]; half-width {half:.1f}: {resolved})"
         )
     return [*lines, ""]
 
@@ -229,7 +235,7 @@ def write_report(result: StudyResult) -> Path:
         + (
             f" With only {len(boot.scenes)} val scenes the bootstrap has few distinct draws: the intervals "
             "are coarse and tend to be too narrow; use `--config small` for a study that resolves its effect."
-            if len(boot.scenes) < 5
+            if len(boot.scenes) < MIN_JUDGED_SCENES
             else ""
         ),
         "",
