@@ -34,7 +34,7 @@ from .augment import AugmentParams, apply_augmentation, camera_from_augmented, s
 from .calib import FixedRig, ViewCalib, camera_views
 from .corpus import DEFAULT_CLASS_SET, CorpusSpec, intensity_stats, make_rig, open_checked
 from .pairing import PairedView, load_crop, load_label_crop, pair_view
-from .voxel import crop_indices, nearest_point_cap, voxelize_cropped
+from .voxel import cap_voxels, crop_indices, voxelize_cropped
 
 __all__ = ["PipelineConfig", "CorpusDataset", "MixedDataset", "Key", "open_datasets"]
 
@@ -130,11 +130,8 @@ class CorpusDataset:
         points = apply_augmentation(A, lidar.points)
         inside = crop_indices(points, cfg.fov)
         keep, inverse = voxelize_cropped(points, cfg.voxel_size, inside, rng if cfg.random_voxel else None)
-        cap = nearest_point_cap(points[keep], cfg.max_points, rng) if cfg.max_points else None
-        if cap is not None:
-            remap = np.full(len(keep), -1, dtype=np.int64)
-            remap[cap] = np.arange(len(cap))
-            keep, inverse = keep[cap], np.where(inverse >= 0, remap[inverse], -1)
+        if cfg.max_points:
+            keep, inverse = cap_voxels(points, keep, inverse, cfg.max_points, rng)
         if len(keep) < max(cfg.min_points, cfg.knn_k + 1):
             return None
         xyz = points[keep]

@@ -9,7 +9,15 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["voxelize", "voxelize_cropped", "nearest_point_cap", "fov_mask", "crop_indices", "FOV_EPS"]
+__all__ = [
+    "voxelize",
+    "voxelize_cropped",
+    "nearest_point_cap",
+    "cap_voxels",
+    "fov_mask",
+    "crop_indices",
+    "FOV_EPS",
+]
 
 FOV_EPS = 1e-4
 """Margin (metres) of the field-of-view crop, as WaffleIron's and ScaLR's ``Crop(eps=1e-4)``."""
@@ -104,3 +112,16 @@ def nearest_point_cap(points: np.ndarray, max_points: int, rng: np.random.Genera
     centre = points[int(rng.integers(n))]
     d2 = ((points - centre) ** 2).sum(axis=1)
     return np.sort(np.argpartition(d2, max_points - 1)[:max_points]).astype(np.int64)
+
+
+def cap_voxels(
+    points: np.ndarray, keep: np.ndarray, inverse: np.ndarray, max_points: int, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray]:
+    """Keep at most ``max_points`` of the voxel points ``points[keep]`` (:func:`nearest_point_cap`) and
+    remap ``inverse (N,)`` to the kept rows: -1 for points whose voxel was capped away (or already -1)."""
+    cap = nearest_point_cap(points[keep], max_points, rng)
+    if cap is None:
+        return keep, inverse
+    remap = np.full(len(keep), -1, dtype=np.int64)
+    remap[cap] = np.arange(len(cap))
+    return keep[cap], np.where(inverse >= 0, remap[inverse], -1)

@@ -26,6 +26,7 @@ their share of the labelled points.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -35,7 +36,7 @@ from tolid.data.augment import AugmentParams, apply_augmentation, camera_from_au
 from tolid.data.calib import FixedRig
 from tolid.data.corpus import DEFAULT_CLASS_SET, CorpusSpec, intensity_stats
 from tolid.data.pairing import pair_view
-from tolid.data.voxel import crop_indices, fov_mask, nearest_point_cap, voxelize_cropped
+from tolid.data.voxel import cap_voxels, crop_indices, fov_mask, voxelize_cropped
 from tolid.models.waffleiron import knn_indices
 from tolid_sim.classes import CLASS_SETS, IGNORE_INDEX, label_map
 from tolid_sim.errors import UserError
@@ -142,11 +143,7 @@ class LabelledCorpus:
         cropped = 0 if inside is None else len(points) - len(inside)
         keep, inverse = voxelize_cropped(points, g.voxel_size, inside, rng)
         if max_points is not None and rng is not None:
-            cap = nearest_point_cap(points[keep], max_points, rng)
-            if cap is not None:
-                remap = np.full(len(keep), -1, dtype=np.int64)
-                remap[cap] = np.arange(len(cap))
-                keep, inverse = keep[cap], np.where(inverse >= 0, remap[inverse], -1)
+            keep, inverse = cap_voxels(points, keep, inverse, max_points, rng)
         xyz = np.ascontiguousarray(points[keep], dtype=np.float32)
         mean, std = self.intensity
         inten = (np.asarray(lidar.intensity, np.float32)[keep] - mean) / std
@@ -194,14 +191,17 @@ class LabelledCorpus:
             "cropped": cropped,
         }
 
+    def _spread(self, max_samples: int | None) -> Sequence[int]:
+        """Split positions: all, or ``max_samples`` of them spread evenly across the split."""
+        if max_samples is None or len(self.indices) <= max_samples:
+            return range(len(self.indices))
+        return np.unique(np.linspace(0, len(self.indices) - 1, max_samples).round().astype(int))
+
     def cropped_fraction(self, max_samples: int | None = None) -> tuple[int, int]:
         """``(outside, labelled)``: labelled points (class-set labels != ignore) outside ``geometry.fov``
         (unaugmented), and all labelled points, over the split or ``max_samples`` samples spread across it."""
-        picks = range(len(self.indices))
-        if max_samples is not None and len(self.indices) > max_samples:
-            picks = np.unique(np.linspace(0, len(self.indices) - 1, max_samples).round().astype(int))
         outside = labelled = 0
-        for pos in picks:
+        for pos in self._spread(max_samples):
             lidar = self.reader.sample(self.indices[int(pos)]).lidar
             if lidar.labels is None or lidar.points is None:
                 continue
@@ -214,11 +214,8 @@ class LabelledCorpus:
     def count_labelled(self, max_samples: int | None = None) -> int:
         """Labelled points (class-set labels != ignore) over the split, or over ``max_samples`` samples
         spread evenly across it."""
-        picks = range(len(self.indices))
-        if max_samples is not None and len(self.indices) > max_samples:
-            picks = np.unique(np.linspace(0, len(self.indices) - 1, max_samples).round().astype(int))
         total = 0
-        for pos in picks:
+        for pos in self._spread(max_samples):
             labels = self.reader.sample(self.indices[int(pos)]).lidar.labels
             if labels is not None:
                 total += int((self.lut[np.asarray(labels, dtype=np.int64)] != IGNORE_INDEX).sum())
