@@ -68,6 +68,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from tolid_sim.errors import UserError
+from tolid_sim.geometry import transform_points
 
 __all__ = [
     "RigDistances",
@@ -285,8 +286,7 @@ def _ego_sweep(reader: Any, index: int) -> tuple[np.ndarray, np.ndarray]:
     """``(N, 3)`` points of sample ``index`` in the ego frame (metres) and the LiDAR origin ``(3,)`` there."""
     lidar = reader.sample(index).lidar
     T = np.asarray(lidar.T_ego_from_lidar, dtype=np.float64)
-    pts = np.asarray(lidar.points, dtype=np.float64)
-    return pts @ T[:3, :3].T + T[:3, 3], T[:3, 3].copy()
+    return transform_points(T, lidar.points), T[:3, 3].copy()
 
 
 def rig_distances(
