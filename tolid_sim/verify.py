@@ -107,20 +107,16 @@ def _check_threshold(flag: str, value: Any, shown: str | None = None) -> float |
     raises :class:`UserError` naming the flag, the value (as ``shown`` when given) and what to give."""
     if value is None:
         return None
-    if shown is not None:
-        try:
-            return _check_threshold(flag, value)
-        except UserError as err:
-            raise UserError(f"{flag} {shown}:" + str(err).split(":", 1)[1]) from None
+    shown = value if shown is None else shown
     integer = flag in ("--max-visibility-violations", "--min-compared-points")
     if integer:
         expected = "a whole number of points, 0 or more (e.g. 0), or none to skip the check"
         if flag == "--min-compared-points":
             expected = "a whole number of points, 1 or more (e.g. 100)"
         if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-            raise _bad_value(flag, value, expected)
+            raise _bad_value(flag, shown, expected)
         if value != int(value) or value < (1 if flag == "--min-compared-points" else 0):
-            raise _bad_value(flag, value, expected)
+            raise _bad_value(flag, shown, expected)
         return int(value)
     expected = {
         "--max-median-depth-error-m": "a depth error in metres, 0 or more (e.g. 0.12), or none to skip",
@@ -129,9 +125,9 @@ def _check_threshold(flag: str, value: Any, shown: str | None = None) -> float |
         "--lidar-noise-m": "a range noise std in metres, 0 or more (e.g. 0.02)",
     }[flag]
     if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value) or value < 0:
-        raise _bad_value(flag, value, expected)
+        raise _bad_value(flag, shown, expected)
     if flag == "--min-class-agreement" and value > 1:
-        raise _bad_value(flag, value, expected)
+        raise _bad_value(flag, shown, expected)
     return float(value)
 
 
@@ -461,7 +457,7 @@ def verify_nuscenes(
         "images": n_images, "points": n_points, "annotations": len(tables["sample_annotation"]),
     }  # fmt: skip
     if consistency and report.ok and (root / "sim").exists():
-        report.consistency, footprints = _nuscenes_consistency(root, max_samples)
+        report.consistency, footprints = nuscenes_consistency(root, max_samples)
         gate = Thresholds() if thresholds is None else thresholds
         if gate.enabled:
             apply_gate(report, gate, footprints)
@@ -511,14 +507,12 @@ def apply_gate(report: VerifyReport, thresholds: Thresholds, footprints: dict[st
                 report.problem(f"{report.root}: {name}", text)
 
 
-def nuscenes_consistency(root: Path, max_samples: int | None = None) -> dict[str, dict]:
-    """Per-camera and overall projection-consistency figures of the stored keyframes."""
-    return _nuscenes_consistency(root, max_samples)[0]
-
-
-def _nuscenes_consistency(root: Path, max_samples: int | None) -> tuple[dict[str, dict], dict[str, float]]:
-    """(figures per camera and ``"all cameras"``, pixel angular footprint in rad of each: 1 / min(fx, fy)
-    of its stored intrinsics, the largest over its keyframes; the pool takes the largest camera's)."""
+def nuscenes_consistency(
+    root: Path, max_samples: int | None = None
+) -> tuple[dict[str, dict], dict[str, float]]:
+    """(projection-consistency figures per camera and ``"all cameras"`` of the stored keyframes, pixel
+    angular footprint in rad of each: 1 / min(fx, fy) of its stored intrinsics, the largest over its
+    keyframes; the pool takes the largest camera's)."""
     from .consistency import consistency_stats, merge_stats
     from .formats.io import read_depth_png
     from .formats.nuscenes import NuScenesReader
@@ -695,11 +689,7 @@ _EXAMPLE = {
 def thresholds_from_args(args: argparse.Namespace) -> Thresholds:
     """The :class:`Thresholds` of the command line; :class:`UserError` naming the flag on a bad value
     (checked even with ``--no-thresholds``, which then turns the gate off)."""
-    skip = set()
-    for name in args.skip_check:
-        if name not in CHECKS:
-            raise UserError(f"--skip-check {name}: unknown check; expected one of {', '.join(CHECKS)}")
-        skip.add(name)
+    skip = set(args.skip_check)
     values: dict[str, Any] = {}
     flags: list[tuple[str | None, str]] = [
         *CHECKS.items(),
@@ -716,9 +706,8 @@ def thresholds_from_args(args: argparse.Namespace) -> Thresholds:
             skip.add(check)
         elif value is not None:
             values[attr] = _check_threshold(flag, value, text)
-    if args.no_thresholds:
-        return Thresholds.off()
-    return Thresholds(**values, skip=frozenset(skip))
+    thresholds = Thresholds(**values, skip=frozenset(skip))  # validates the skipped names too
+    return Thresholds.off() if args.no_thresholds else thresholds
 
 
 def run(args: argparse.Namespace) -> int:
