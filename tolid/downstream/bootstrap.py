@@ -15,6 +15,9 @@ separately and is far smaller than the scenes'.
 
 from __future__ import annotations
 
+import warnings
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -32,7 +35,7 @@ def group_means(m: np.ndarray) -> dict[str, np.ndarray]:
     cells (NaN cells skipped; cross-sensor is NaN for a single rig)."""
     n = m.shape[-1]
     eye = np.eye(n, dtype=bool)
-    with np.errstate(invalid="ignore"), _quiet():
+    with _nan_means():
         return {
             "all": np.nanmean(m.reshape(*m.shape[:-2], -1), axis=-1),
             "in_domain": np.nanmean(m[..., eye], axis=-1),
@@ -40,18 +43,12 @@ def group_means(m: np.ndarray) -> dict[str, np.ndarray]:
         }
 
 
-class _quiet:
+@contextmanager
+def _nan_means() -> Iterator[None]:
     """Silence numpy's 'mean of empty slice' warnings (NaN is the documented answer)."""
-
-    def __enter__(self) -> None:
-        import warnings
-
-        self._w = warnings.catch_warnings()
-        self._w.__enter__()
+    with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-
-    def __exit__(self, *exc: object) -> None:
-        self._w.__exit__(*exc)
+        yield
 
 
 def interval(draws: np.ndarray, level: float = 0.95) -> tuple[float, float]:
@@ -123,6 +120,7 @@ def bootstrap_study(
     if len(shapes) != 1:
         raise ValueError(f"scene confusion matrices of different shapes: {shapes}")
     P, K, A, _, S = shapes.pop()
+    C = next(iter(scene_cms.values())).shape[-1]
     if S != len(scenes):
         raise ValueError(f"{S} scenes in the matrices, {len(scenes)} names")
     rng = np.random.default_rng([seed, 7])
@@ -137,9 +135,8 @@ def bootstrap_study(
         for start in range(0, draws, 100):
             w = weights[start : start + 100]
             boot = np.einsum("ds,msc->dmc", w, flat, optimize=True)
-            C = int(round(np.sqrt(boot.shape[-1])))
             per[start : start + 100] = miou_of(boot.reshape(len(w), P, K, A, A, C, C))
         picked = np.take_along_axis(per, seed_picks[:, :, None, None, None], axis=1)
-        with _quiet():
+        with _nan_means():
             out[n] = np.nanmean(picked, axis=(1, 2))
     return SceneBootstrap(names, point, out, list(scenes), P, K, seed)

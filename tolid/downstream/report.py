@@ -85,7 +85,7 @@ def _comparisons(result: StudyResult) -> dict[str, dict[str, Any]]:
     return {f"{n} vs {b}": {"name": n, "base": b, **boot.difference(n, b)} for n, b in pairs}
 
 
-def _verdict_lines(key: str, d: dict[str, Any], boot: SceneBootstrap) -> list[str]:
+def _verdict_lines(d: dict[str, Any], boot: SceneBootstrap) -> list[str]:
     name, base = d["name"], d["base"]
     pn, pb = boot.group_intervals(name), boot.group_intervals(base)
     overall = call(d["all"], *d["all_interval"])
@@ -189,12 +189,12 @@ def _distance_section(result: StudyResult) -> tuple[list[str], dict[str, Any]]:
         "",
     ]
     record: dict[str, Any] = {"distances": dist.to_dict(), "correlation": {}}
-    for n, d in drops.items():
-        rho, p = rank_correlation(np.where(np.eye(len(rigs), dtype=bool), np.nan, chamfer), d)
-        rho_js, p_js = rank_correlation(np.where(np.eye(len(rigs), dtype=bool), np.nan, js), d)
+    for n, d in drops.items():  # the drop is NaN on the diagonal: only off-diagonal cells pair up
+        rho, p = rank_correlation(chamfer, d)
+        rho_js, p_js = rank_correlation(js, d)
         record["correlation"][n] = {"chamfer_rho": rho, "chamfer_p": p, "js_rho": rho_js, "js_p": p_js}
-        lines.append(f"- {n}: rho {_pct(rho, True)[:5]} (p = {p:.2f}) against Chamfer, "
-                     f"{_pct(rho_js, True)[:5]} (p = {p_js:.2f}) against JS")  # fmt: skip
+        lines.append(f"- {n}: rho {_pct(rho, True)} (p = {p:.2f}) against Chamfer, "
+                     f"{_pct(rho_js, True)} (p = {p_js:.2f}) against JS")  # fmt: skip
     lines += [
         "",
         f"With {len(rigs)} rigs the {len(rigs) * (len(rigs) - 1)} cells share rigs, so they are not "
@@ -242,8 +242,8 @@ def write_report(result: StudyResult) -> Path:
         "## Verdict",
         "",
     ]
-    for key, d in comparisons.items():
-        lines += _verdict_lines(key, d, boot)
+    for d in comparisons.values():
+        lines += _verdict_lines(d, boot)
     if any("random teacher" in n for n in result.backbones):
         lines += [
             "The random teacher is a seeded random ViT (no pretrained weights): a gain from it is a gain "

@@ -457,7 +457,7 @@ def run_study(
     tic = time.perf_counter()
     boot = bootstrap_study(scene_cms, scenes, s.bootstrap_draws, s.seed)
     distances = None
-    if make_corpora is None or len(rigs) > 1:
+    if len(rigs) > 1:
         distances = rig_distances({r: val_root / r for r in rigs}, max_frames=s.distance_frames)
     seconds["analysis"] = time.perf_counter() - tic
     result = _result(s, out, rigs, backbones, scene_cms, boot, distances, seconds)
