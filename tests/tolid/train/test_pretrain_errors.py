@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -22,58 +23,48 @@ def corpora(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     }
 
 
-def _fails(capsys: pytest.CaptureFixture[str], argv: list[str], *needles: str) -> str:
-    assert main(argv) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("error: "), err
-    for needle in needles:
-        assert needle in err[0], err[0]
-    return err[0]
-
-
 def test_bad_input_is_one_line_before_training(
-    corpora: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    corpora: dict[str, Path], tmp_path: Path, fails: Callable[..., str]
 ) -> None:
     ok = ["--data", f"nuscenes:{corpora['ok']}", "progress=false", "threads=1", "max_steps=2"]
     out = str(tmp_path / "run")
-    _fails(capsys, ["pretrain", "--out", out, *ok, "learning_rate=3"], "unknown config key 'learning_rate'")
-    _fails(capsys, ["pretrain", "--out", out, *ok, "model.depth=3"], "unknown config key 'model.depth'")
-    _fails(capsys, ["pretrain", "--out", out, *ok, "batch_size=zero"], "batch_size")
-    _fails(capsys, ["pretrain", "--out", out, "--config", "huge", *ok], "neither a preset")
-    _fails(capsys, ["pretrain", "--out", out, "max_steps=2"], "no training data")
-    _fails(capsys, ["pretrain", "--out", out, "--data", f"nuscenes:{tmp_path / 'nowhere'}"], "not found")
-    _fails(capsys, ["pretrain", "--out", out, "--data", f"nuscenes:{corpora['blind']}"], "no cameras")
-    _fails(
-        capsys, ["pretrain", "--out", out, "--data", f"semantickitti:{corpora['ok']}"], "not a SemanticKITTI"
-    )
-    _fails(capsys, ["pretrain", "--out", out, *ok, "--resume"], "no checkpoint to resume")
+    fails(["pretrain", "--out", out, *ok, "learning_rate=3"], "unknown config key 'learning_rate'")
+    fails(["pretrain", "--out", out, *ok, "model.depth=3"], "unknown config key 'model.depth'")
+    fails(["pretrain", "--out", out, *ok, "batch_size=zero"], "batch_size")
+    fails(["pretrain", "--out", out, "--config", "huge", *ok], "neither a preset")
+    fails(["pretrain", "--out", out, "max_steps=2"], "no training data")
+    fails(["pretrain", "--out", out, "--data", f"nuscenes:{tmp_path / 'nowhere'}"], "not found")
+    fails(["pretrain", "--out", out, "--data", f"nuscenes:{corpora['blind']}"], "no cameras")
+    fails(["pretrain", "--out", out, "--data", f"semantickitti:{corpora['ok']}"], "not a SemanticKITTI")
+    fails(["pretrain", "--out", out, *ok, "--resume"], "no checkpoint to resume")
     # a DINOv2 checkpoint of the wrong architecture: the differing keys are named
     wrong = tmp_path / "vitt14.pth"
     torch.save(build_vit("vitt14").state_dict(), wrong)
-    _fails(capsys, ["pretrain", "--out", out, *ok, "--teacher", str(wrong)],
-           "teacher checkpoint", "does not match architecture vitm14", "pos_embed")  # fmt: skip
-    _fails(capsys, ["pretrain", "--out", out, *ok, "--student", str(tmp_path / "none.pth")], "not found")
+    fails(["pretrain", "--out", out, *ok, "--teacher", str(wrong)],
+          "teacher checkpoint", "does not match architecture vitm14", "pos_embed")  # fmt: skip
+    fails(["pretrain", "--out", out, *ok, "--student", str(tmp_path / "none.pth")], "not found")
     assert not (tmp_path / "run").exists()  # nothing was started
 
 
-def test_resume_checks(corpora: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_resume_checks(
+    corpora: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str], fails: Callable[..., str]
+) -> None:
     ok = ["--data", f"nuscenes:{corpora['ok']}", "progress=false", "threads=1", "max_steps=2"]
     out = tmp_path / "run"
     assert main(["pretrain", "--out", str(out), *ok]) == 0
     capsys.readouterr()
-    _fails(capsys, ["pretrain", "--out", str(out), *ok], "already holds checkpoints", "--resume")
-    _fails(capsys, ["pretrain", "--out", str(out), "--resume", *ok, "lr=1e-3"], "differs", "lr")
+    fails(["pretrain", "--out", str(out), *ok], "already holds checkpoints", "--resume")
+    fails(["pretrain", "--out", str(out), "--resume", *ok, "lr=1e-3"], "differs", "lr")
     (path,) = list_checkpoints(out)
     state = torch.load(path, weights_only=True)
     del state["model"]["backbone.embedding.point.weight"]
     state["model"]["extra.weight"] = torch.zeros(1)
     torch.save(state, path)
     resume = ["pretrain", "--out", str(out), "--resume", *ok]
-    _fails(
-        capsys,
+    fails(
         resume,
         "missing keys (1): backbone.embedding.point.weight",
         "unexpected keys (1): extra.weight",
     )
     path.write_bytes(b"garbage")
-    _fails(capsys, ["pretrain", "--out", str(out), "--resume", *ok], "not a readable checkpoint")
+    fails(["pretrain", "--out", str(out), "--resume", *ok], "not a readable checkpoint")

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import shutil
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -40,15 +41,6 @@ def sim_corpus(tmp_path_factory: pytest.TempPathFactory) -> Path:
                    keyframe_every=1, frame_rate=2.0)  # fmt: skip
     generate(job, d / "corpus", workers=1, progress=False)
     return d / "corpus" / "nuscenes"
-
-
-def _fails(capsys: pytest.CaptureFixture[str], argv: list[str], *needles: str) -> str:
-    assert main(argv) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("error: "), err
-    for needle in needles:
-        assert needle in err[0], err[0]
-    return err[0]
 
 
 def test_oracle_batch_features_come_from_the_crops_label_images(sim_corpus: Path) -> None:
@@ -96,21 +88,19 @@ def test_pretrain_with_the_oracle_names_it(sim_corpus: Path, tmp_path: Path) -> 
     assert main([*argv[:-len(FAST)], "--teacher", "random", "--resume", *FAST[:-2], "max_steps=3"]) == 2
 
 
-def test_teacher_choices_and_refusals(
-    sim_corpus: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
+def test_teacher_choices_and_refusals(sim_corpus: Path, tmp_path: Path, fails: Callable[..., str]) -> None:
     synthetic = write_synthetic_corpus(tmp_path / "synthetic", frames=2, cameras=2, columns=180)
     out = str(tmp_path / "run")
     data = ["--data", f"nuscenes:{synthetic}", *FAST]
-    _fails(capsys, ["pretrain", "--out", out, *data, "--teacher", "dino"], "--teacher 'dino'", "oracle")
-    _fails(capsys, ["pretrain", "--out", out, *data, "--teacher", str(tmp_path / "x.pth")], "not found")
+    fails(["pretrain", "--out", out, *data, "--teacher", "dino"], "--teacher 'dino'", "oracle")
+    fails(["pretrain", "--out", out, *data, "--teacher", str(tmp_path / "x.pth")], "not found")
     real = tmp_path / "real"  # a corpus without the simulator's ground truth, as a real dataset is
     shutil.copytree(synthetic, real)
     shutil.rmtree(real / "sim")
     no_sim = ["--data", f"nuscenes:{real}", *FAST]
-    _fails(capsys, ["pretrain", "--out", out, *no_sim, "--teacher", "oracle"], "no simulator label images")
+    fails(["pretrain", "--out", out, *no_sim, "--teacher", "oracle"], "no simulator label images")
     # the paper preset: refused without DINOv2 weights, naming both flags
-    _fails(capsys, ["pretrain", "--config", "paper", "--out", out, *data], "--teacher PATH.pth",
+    fails(["pretrain", "--config", "paper", "--out", out, *data], "--teacher PATH.pth",
            "--student PATH.pth", "--teacher oracle")  # fmt: skip
     assert not Path(out).exists()
     # an explicit random teacher is named as such
