@@ -73,6 +73,11 @@ SIM_CLASSES: tuple[SimClass, ...] = (
     SimClass(25, "vegetation", (0, 175, 0), False),
     SimClass(26, "trunk", (135, 60, 0), False),
     SimClass(27, "ego", (255, 255, 255), False),
+    # returns of no surface (adverse conditions, tolid_sim.conditions): fog droplets and snowflakes, and
+    # spurious points (another LiDAR's pulses, mirror ghosts off a wet road); the datasets label both as
+    # noise (nuScenes "noise", SemanticKITTI "outlier")
+    SimClass(28, "weather", (190, 200, 255), False),
+    SimClass(29, "noise", (128, 128, 128), False),
 )
 SIM_INDEX: dict[str, int] = {c.name: c.id for c in SIM_CLASSES}
 

@@ -46,7 +46,7 @@ from .bounds import (
     count_at_most,
     within,
 )
-from .errors import SpecError, format_validation_error, load_yaml_file
+from .errors import SpecError, UserError, format_validation_error, load_yaml_file
 
 
 class _Strict(BaseModel):
@@ -596,8 +596,40 @@ class EgoBody(_Strict):
     rear_overhang: Annotated[NonNegFloat, at_most("MAX_VEHICLE_LENGTH_M", "m", what="of a road train")] = 1.0
 
 
+class ConditionEntry(_Strict):
+    """One adverse condition of a rig (:mod:`tolid_sim.conditions`), written ``fog:2`` or
+    ``{name: fog, severity: 2}``; severity 1 (light), 2 (moderate) or 3 (heavy)."""
+
+    name: str
+    severity: int
+
+    @model_validator(mode="before")
+    @classmethod
+    def _from_text(cls, data: Any) -> Any:
+        from .conditions import parse_condition
+
+        if isinstance(data, str):
+            try:
+                ref = parse_condition(data, "condition")
+            except UserError as err:
+                raise ValueError(str(err)) from None
+            return {"name": ref.name, "severity": ref.severity}
+        return data
+
+    @model_validator(mode="after")
+    def _known(self) -> ConditionEntry:
+        from .conditions import condition_ref
+
+        try:
+            condition_ref(self.name, self.severity, "condition")
+        except UserError as err:
+            raise ValueError(str(err)) from None
+        return self
+
+
 class RigSpec(_Strict):
-    """A sensor rig: one or more LiDARs and any number of cameras on the ego vehicle."""
+    """A sensor rig: one or more LiDARs and any number of cameras on the ego vehicle, captured under
+    ``conditions`` (none: clear weather, a healthy sensor)."""
 
     name: Name
     description: str = ""
@@ -611,6 +643,7 @@ class RigSpec(_Strict):
     ] = []
     render: RenderSettings = RenderSettings()
     ego: EgoBody = EgoBody()
+    conditions: list[ConditionEntry] = []
 
     @model_validator(mode="before")
     @classmethod
@@ -630,6 +663,46 @@ class RigSpec(_Strict):
             raise ValueError(f"sensor names must be unique; repeated: {', '.join(dup)}")
         return self
 
+    @model_validator(mode="after")
+    def _conditions_apply(self) -> RigSpec:
+        from .conditions import check_distinct
+        from .conditions.faults import check_rig_conditions
+
+        try:
+            check_distinct(self.condition_refs(), "conditions")
+            check_rig_conditions(self)
+        except UserError as err:
+            raise ValueError(str(err)) from None
+        return self
+
+    def condition_refs(self) -> list[Any]:
+        """The rig's conditions as :class:`tolid_sim.conditions.ConditionRef`, in the order given."""
+        from .conditions import ConditionRef
+
+        return [ConditionRef(c.name, c.severity) for c in self.conditions]
+
+    def condition_set(self) -> Any:
+        """The rig's :class:`tolid_sim.conditions.ConditionSet`."""
+        from .conditions import ConditionSet
+
+        return ConditionSet(tuple(self.condition_refs()))
+
+    def with_conditions(self, refs: list[Any]) -> RigSpec:
+        """This rig under its own conditions plus ``refs``, named ``<name>-<slug>`` (``nuscenes-fog-2``);
+        :class:`SpecError` when two give the same condition or one cannot apply to the rig."""
+        from .conditions import ConditionSet
+
+        if not refs:
+            return self
+        slug = ConditionSet(tuple(refs)).slug
+        data = self.to_dict()
+        data["name"] = f"{self.name}-{slug}"
+        data["conditions"] = [
+            *data.get("conditions", []),
+            *({"name": r.name, "severity": r.severity} for r in refs),
+        ]
+        return load_rig_dict(data, f"rig {self.name} with --condition {', '.join(map(str, refs))}")
+
     @property
     def lidar(self) -> LidarSpec:
         """The first (main) LiDAR."""
@@ -642,8 +715,12 @@ class RigSpec(_Strict):
         raise KeyError(f"rig {self.name!r} has no camera {name!r}")
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain dict that :func:`load_rig_dict` turns back into an equal spec."""
-        return self.model_dump(mode="json", exclude_none=True)
+        """Plain dict that :func:`load_rig_dict` turns back into an equal spec (a rig without conditions
+        has no ``conditions`` key, so its digest is what it was before conditions existed)."""
+        out = self.model_dump(mode="json", exclude_none=True)
+        if not out.get("conditions"):
+            out.pop("conditions", None)
+        return out
 
     def digest(self) -> str:
         """sha256 of the canonical JSON of the spec (manifest pairing and resume checks)."""

@@ -152,6 +152,7 @@ _SIM_CATEGORY: dict[str, str] = {
     "fence": "static.manmade", "barrier": "movable_object.barrier", "pole": "static.manmade",
     "traffic_sign": "static.manmade", "traffic_cone": "movable_object.trafficcone",
     "vegetation": "static.vegetation", "trunk": "static.vegetation", "ego": "vehicle.ego",
+    "weather": "noise", "noise": "noise",
 }  # fmt: skip
 """The lidarseg category each sim class is written as (nuScenes labels a rider as part of the bicycle or
 motorcycle); also the category of its 3D boxes."""

@@ -137,7 +137,7 @@ LABELS = LabelSpace(
         "motorcycle": 18, "bicycle": 26, "pedestrian": 30, "cyclist": 26, "motorcyclist": 18, "road": 7,
         "lane_marking": 8, "parking": 7, "sidewalk": 11, "curb": 11, "other_ground": 6, "terrain": 6,
         "building": 41, "wall": 41, "fence": 42, "barrier": 35, "pole": 42, "traffic_sign": 36,
-        "traffic_cone": 37, "vegetation": 5, "trunk": 5, "ego": 0,
+        "traffic_cone": 37, "vegetation": 5, "trunk": 5, "ego": 0, "weather": 3, "noise": 4,
     },
     class_set="pandaset42",
     classes=PANDASET42,

@@ -83,6 +83,7 @@ LABELS = LabelSpace(
         "lane_marking": 60, "parking": 44, "sidewalk": 48, "curb": 48, "other_ground": 49, "terrain": 72,
         "building": 50, "wall": 50, "fence": 51, "barrier": 51, "pole": 80, "traffic_sign": 81,
         "traffic_cone": 99, "vegetation": 70, "trunk": 71, "ego": 0,
+        "weather": 1, "noise": 1,
     },
     class_set="semantickitti19",
     classes=SEMANTICKITTI19,

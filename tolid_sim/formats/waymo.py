@@ -104,7 +104,7 @@ LABELS = LabelSpace(
         "motorcycle": 13, "bicycle": 12, "pedestrian": 7, "cyclist": 6, "motorcyclist": 5, "road": 18,
         "lane_marking": 19, "parking": 18, "sidewalk": 22, "curb": 17, "other_ground": 20, "terrain": 21,
         "building": 14, "wall": 14, "fence": 0, "barrier": 0, "pole": 10, "traffic_sign": 8,
-        "traffic_cone": 11, "vegetation": 15, "trunk": 16, "ego": 0,
+        "traffic_cone": 11, "vegetation": 15, "trunk": 16, "ego": 0, "weather": 0, "noise": 0,
     },
     class_set="waymo22",
     classes=WAYMO22,
