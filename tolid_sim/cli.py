@@ -27,6 +27,7 @@ COMMANDS: tuple[Command, ...] = (
     Command("verify", "tolid_sim.verify", "check a corpus' integrity and projection consistency"),
     Command("merge", "tolid_sim.merge", "merge shards into one corpus"),
     Command("stats", "tolid_sim.stats", "per-LiDAR statistics of a corpus, with sim/real ratios"),
+    Command("gallery", "tolid_sim.gallery", "every adverse condition at every severity on one PNG sheet"),
     Command("demo", "tolid_sim.demo", "run the demo job on the embedded defaults"),
 )
 

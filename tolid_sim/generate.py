@@ -21,6 +21,7 @@ import re
 import shutil
 import sys
 import time
+from collections.abc import Sequence
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -30,6 +31,7 @@ import numpy as np
 
 from . import __version__
 from .argtypes import bounded_float, bounded_int, output_dir, ray_backend, seed
+from .conditions import CLEAN, ConditionRef, parse_condition
 from .errors import UserError
 from .formats import DEFAULT_FORMAT, FORMATS, get_format
 from .formats import io as fio
@@ -53,6 +55,9 @@ MAX_FRAME_RATE_HZ = 1000.0
 """Highest --frame-rate: above it frames would be closer than any LiDAR's firing interval."""
 MAX_SCENE_SECONDS = 3600.0
 """Longest scene time a run may cover (frames / frame rate): road users are placed over it."""
+CONDITION_STREAM = 0x636F6E64
+"""Appended to a frame's random key for the draws of its conditions (``b"cond"``): they never take
+numbers from the clean stream, so everything a condition does not change stays bit-identical."""
 RIG_NAME = re.compile(r"^[A-Za-z0-9_\-]+$")
 """A rig name as :class:`~tolid_sim.spec.RigSpec` allows it: it names the rig's corpus folder."""
 
@@ -80,9 +85,15 @@ class Job:
     shard: tuple[int, int] = (1, 1)  # K/N, 1-based
     nuscenes_version: str = NUSCENES_VERSION  # the nuScenes layout's version folder (--nuscenes-version)
     kitti_sequences: str | None = None  # --kitti-sequences as given (the SemanticKITTI format parses it)
+    rig_streams: tuple[int, ...] | None = None  # per rig, its random stream (None: its position)
 
     def rig_specs(self) -> list[RigSpec]:
         return [load_rig_dict(r) for r in self.rigs]
+
+    def stream(self, rig_index: int) -> int:
+        """The random stream of rig ``rig_index``: the position of its base rig on the command line, so a
+        rig under a condition draws the same clean random numbers as the same rig without it."""
+        return rig_index if self.rig_streams is None else self.rig_streams[rig_index]
 
     def corpus_key(self) -> str:
         """Names scenes, samples and instances: shared by every rig, independent of the shard."""
@@ -115,7 +126,30 @@ class Job:
             "backend": self.backend or "default",
             "nuscenes_version": self.nuscenes_version,
             "kitti_sequences": self.kitti_sequences,
+            **self._condition_header(rig),
         }
+
+    def _condition_header(self, rig: RigSpec) -> dict[str, Any]:
+        """The manifest's record of ``rig``'s conditions (none for a clean rig, whose header is unchanged):
+        each condition's name, severity and parameters, and the dead channels of ``beam_missing``."""
+        if not rig.conditions:
+            return {}
+        record: dict[str, Any] = {"conditions": rig.condition_set().records()}
+        severity = rig.condition_set().severity("beam_missing")
+        if severity is not None:
+            from .conditions.faults import dead_channels
+
+            index = [r.name for r in self.rig_specs()].index(rig.name)
+            record["dead_channels"] = {
+                lidar.name: [int(c) for c in dead_channels(lidar, severity, self.dead_channel_seed(index, k))]
+                for k, lidar in enumerate(captured_rig(rig).lidars)
+            }
+        return record
+
+    def dead_channel_seed(self, rig_index: int, lidar_index: int) -> int:
+        """The seed of the dead channels of a rig's LiDAR: one draw per corpus (a dead laser stays dead)."""
+        key = [self.seed, self.stream(rig_index), lidar_index, CONDITION_STREAM]
+        return int(np.random.SeedSequence(key).generate_state(1)[0])
 
     def scene_indices(self) -> list[int]:
         k, n = self.shard
@@ -164,9 +198,24 @@ def _writer(job: Job, rig: RigSpec, root: Path) -> CorpusWriter:
     """The writer of the job's format for ``rig``'s corpus folder ``root`` (its record's ``make_writer``)."""
     args = WriterArgs(
         root, rig.name, job.corpus_key(), job.recipe_name, rig.render.jpeg_quality, rig.lidar.intensity.scale,
-        job.nuscenes_version, job.kitti_sequences, rig,
+        job.nuscenes_version, job.kitti_sequences, captured_rig(rig),
     )  # fmt: skip
     return get_format(job.fmt).make_writer(args)
+
+
+def captured_rig(rig: RigSpec) -> RigSpec:
+    """``rig`` with its LiDARs as its conditions make them capture (``cross_sensor``: fewer channels and
+    columns); the rig itself where no condition changes a LiDAR spec. For writers and readers that need
+    the captured beam layout (e.g. Waymo's range images); never written back as a spec."""
+    if not rig.conditions:
+        return rig
+    from .conditions.faults import lidar_under_conditions
+
+    conditions = rig.condition_set()
+    lidars = [lidar_under_conditions(lidar, conditions) for lidar in rig.lidars]
+    if all(a is b for a, b in zip(lidars, rig.lidars, strict=True)):
+        return rig
+    return rig.model_copy(update={"lidars": lidars})
 
 
 _progress_queue: Any = None
@@ -189,6 +238,10 @@ class _RigSession:
     data: Any
     renderer: Any
     backend: Any
+    stream: int = 0  # the rig's random stream (Job.stream)
+    conditions: Any = None  # the rig's ConditionSet
+    lidars: tuple[LidarSpec, ...] = ()  # the LiDARs as captured (cross_sensor applied)
+    dead_channels: tuple[Any, ...] = ()  # per LiDAR, its dead channels (None: all alive)
 
 
 def run_unit(
@@ -216,7 +269,7 @@ def run_unit(
         for f in todo:
             for r, (session, writer) in enumerate(zip(sessions, writers, strict=True)):
                 if not writer.frame_done(scene_index, f):
-                    frame = _capture_frame(
+                    frame = capture_frame(
                         job, session, r, scene_index, scene_name, f, T_global_from_world, timings, result
                     )
                     writer.write_frame(frame)
@@ -237,24 +290,51 @@ def _open_rig_sessions(
 ) -> tuple[str, list[_RigSession]]:
     """Build the scene (covering the frames up to ``last_frame`` plus 1 s) and compile it, a renderer
     and a ray-casting backend for each rig; returns the scene name and one session per rig."""
-    from .camera import RigRenderer, compile_for_rig, select_gl_backend
-    from .lidar import make_backend
+    scene = build_job_scene(job, scene_index, last_frame)
+    sessions = [open_rig_session(job, scene, scene_index, r, rig, threads) for r, rig in enumerate(rigs)]
+    return scene.name, sessions
+
+
+def build_job_scene(job: Job, scene_index: int, last_frame: int) -> Any:
+    """Scene ``scene_index`` of ``job``, built to cover the frames up to ``last_frame`` plus 1 s."""
+    from .camera import select_gl_backend
     from .scene.builder import build_scene
 
     duration = job.frame_time(last_frame) + 1.0
     scene = build_scene(job.load_recipe(), seed=job.scene_seed(scene_index), duration=duration)
     scene.name = job.scene_name(scene_index)
     select_gl_backend()
-    sessions = []
-    for rig in rigs:
-        compiled = compile_for_rig(scene, rig)
-        sessions.append(
-            _RigSession(
-                rig, compiled, compiled.new_data(0.0), RigRenderer(compiled, rig),
-                make_backend(job.backend, compiled, threads=threads),
+    return scene
+
+
+def open_rig_session(
+    job: Job, scene: Any, scene_index: int, r: int, rig: RigSpec, threads: int | None
+) -> _RigSession:
+    """Rig ``r`` of ``job`` on ``scene``: its compiled scene (with the world changes of its conditions),
+    a renderer, a ray-casting backend, its LiDARs as captured and the dead channels of ``beam_missing``.
+    Close its ``renderer`` when done."""
+    from .camera import RigRenderer, compile_for_rig
+    from .lidar import make_backend
+
+    compiled = compile_for_rig(scene, rig)
+    conditions = rig.condition_set()
+    lidars, dead = tuple(rig.lidars), tuple(None for _ in rig.lidars)
+    if conditions:
+        from .conditions.faults import dead_channels, lidar_under_conditions
+        from .conditions.world import apply_world_conditions
+
+        world_rng = np.random.default_rng([job.seed, scene_index, job.stream(r), CONDITION_STREAM])
+        apply_world_conditions(compiled, conditions, world_rng)
+        lidars = tuple(lidar_under_conditions(lidar, conditions) for lidar in rig.lidars)
+        severity = conditions.severity("beam_missing")
+        if severity is not None:
+            dead = tuple(
+                dead_channels(lidar, severity, job.dead_channel_seed(r, k)) for k, lidar in enumerate(lidars)
             )
-        )  # fmt: skip
-    return scene.name, sessions
+    return _RigSession(
+        rig, compiled, compiled.new_data(0.0), RigRenderer(compiled, rig),
+        make_backend(job.backend, compiled, threads=threads), job.stream(r), conditions, lidars, dead,
+    )  # fmt: skip
 
 
 def _write_maps(writers: list[Any], scene_index: int, session: _RigSession) -> np.ndarray:
@@ -272,7 +352,7 @@ def _write_maps(writers: list[Any], scene_index: int, session: _RigSession) -> n
     return T_global_from_world
 
 
-def _capture_frame(
+def capture_frame(
     job: Job,
     session: _RigSession,
     rig_index: int,
@@ -289,30 +369,43 @@ def _capture_frame(
     render seconds to ``timings`` and the points / images to ``result``."""
     from .formats.capture import FrameCapture
 
-    rng = np.random.default_rng([job.seed, scene_index, frame_index, rig_index])
+    rng = np.random.default_rng([job.seed, scene_index, frame_index, session.stream])
+    crng = np.random.default_rng([job.seed, scene_index, frame_index, session.stream, CONDITION_STREAM])
     t_end = job.frame_time(frame_index)
     keyframe = frame_index % job.keyframe_every == 0
-    lidars = _capture_lidars(session, t_end, rng, T_global_from_world, timings, result)
-    cameras = _capture_cameras(session, t_end, T_global_from_world, timings, result) if keyframe else []
+    lidars = _capture_lidars(session, t_end, rng, crng, T_global_from_world, timings, result)
+    cameras = _capture_cameras(session, t_end, crng, T_global_from_world, timings, result) if keyframe else []
     boxes = _global_boxes(session, t_end, T_global_from_world) if keyframe else []
     return FrameCapture(scene_index, scene_name, frame_index, keyframe, lidars, cameras, boxes)
 
 
 def _capture_lidars(
-    session: _RigSession, t_end: float, rng: np.random.Generator, T_global_from_world: np.ndarray,
-    timings: dict[str, float], result: UnitResult,
+    session: _RigSession, t_end: float, rng: np.random.Generator, crng: np.random.Generator,
+    T_global_from_world: np.ndarray, timings: dict[str, float], result: UnitResult,
 ) -> list[Any]:  # fmt: skip
     """One :class:`~tolid_sim.formats.capture.LidarCapture` per LiDAR of the rig, each sweep ending at
-    ``t_end`` (s), ego poses in the global frame."""
+    ``t_end`` (s), ego poses in the global frame; ``crng`` draws what the rig's conditions need."""
     from .formats.capture import LidarCapture
     from .lidar import simulate_sweep
 
     lidars = []
-    for lidar_spec in session.spec.lidars:
+    conditions = session.conditions
+    for lidar_spec, dead in zip(session.lidars, session.dead_channels, strict=True):
         tic = time.perf_counter()
-        sweep = simulate_sweep(
-            session.compiled, session.data, lidar_spec, t_end, rng, backend=session.backend
-        )
+        if conditions:
+            sweep = simulate_sweep(
+                session.compiled, session.data, lidar_spec, t_end, rng, backend=session.backend,
+                conditions=conditions, condition_rng=crng, dead_channels=dead,
+            )  # fmt: skip
+            crosstalk = conditions.get("crosstalk")
+            if crosstalk is not None:
+                from .conditions.faults import add_crosstalk
+
+                sweep = add_crosstalk(sweep, lidar_spec, crosstalk, crng)
+        else:
+            sweep = simulate_sweep(
+                session.compiled, session.data, lidar_spec, t_end, rng, backend=session.backend
+            )
         timings["raycast"] += time.perf_counter() - tic
         lidars.append(
             LidarCapture(
@@ -338,22 +431,29 @@ def _capture_lidars(
 
 
 def _capture_cameras(
-    session: _RigSession, t_end: float, T_global_from_world: np.ndarray, timings: dict[str, float],
-    result: UnitResult,
+    session: _RigSession, t_end: float, crng: np.random.Generator, T_global_from_world: np.ndarray,
+    timings: dict[str, float], result: UnitResult,
 ) -> list[Any]:  # fmt: skip
     """One :class:`~tolid_sim.formats.capture.CameraCapture` per camera of the rig, each rendered when
-    the main LiDAR's sweep ending at ``t_end`` crosses its optical axis (:func:`camera_time`)."""
+    the main LiDAR's sweep ending at ``t_end`` crosses its optical axis (:func:`camera_time`); under
+    conditions that change images (fog, snow, motion blur) their effects, drawn once per frame from
+    ``crng``, are applied to every camera's RGB."""
     from .formats.capture import CameraCapture
 
     rig, cameras = session.spec, []
     tic = time.perf_counter()
+    effects = None
+    if session.conditions:
+        from .camera.conditions import prepare_camera_effects
+
+        effects = prepare_camera_effects(session.conditions, session.compiled.T_world_from_ego(t_end), crng)
     for cam in rig.cameras:
-        t_cam = camera_time(rig.lidar, cam.T_ego_from_cam(), t_end)
+        t_cam = camera_time(session.lidars[0], cam.T_ego_from_cam(), t_end)
         img = session.renderer.render(session.data, cam.name, t_cam)
         cameras.append(
             CameraCapture(
                 channel=cam.name,
-                rgb=img.rgb,
+                rgb=img.rgb if effects is None else effects.apply(img),
                 depth=img.depth,
                 sim_class=img.sim_class,
                 instance=img.instance,
@@ -687,8 +787,14 @@ def make_job(
     frame_rate: float | None = None,
     nuscenes_version: str = NUSCENES_VERSION,
     kitti_sequences: str | None = None,
+    conditions: Sequence[Sequence[ConditionRef]] = ((),),
 ) -> Job:
-    """Validate the command-line request and resolve presets into a :class:`Job`."""
+    """Validate the command-line request and resolve presets into a :class:`Job`.
+
+    ``conditions``: one corpus per rig per entry, each entry the conditions it is captured under added
+    to the rig's own: ``()`` the rig as it is (folder ``<rig>``), ``(fog:2,)`` folder ``<rig>-fog-2``.
+    Every corpus of a rig shares the rig's random stream, so the same scenes, trajectories and clean
+    draws (the paired setting of rigs, extended to conditions)."""
     from .scene.recipe import load_recipe
 
     if not rigs:
@@ -725,7 +831,18 @@ def make_job(
             f"--shard {shard}: {n} shards of {n_scenes} scene(s) would leave shard(s) without a scene; "
             f"give N at most --scenes ({n_scenes})"
         )
-    specs = [load_rig(r) for r in rigs]
+    if not conditions:
+        raise GenerateError("give at least one --condition (or none at all for the clean capture)")
+    bases = [load_rig(r) for r in rigs]
+    specs, streams = [], []
+    for i, base in enumerate(bases):
+        for refs in conditions:
+            try:
+                specs.append(base.with_conditions(list(refs)))
+            except UserError as err:
+                given = ", ".join(str(r) for r in refs)
+                raise GenerateError(f"--condition {given}: {str(err).split(': ', 1)[-1]}") from None
+            streams.append(i)
     names = [s.name for s in specs]
     if len(set(names)) != len(names):
         raise GenerateError(
@@ -743,6 +860,7 @@ def make_job(
             f"{MAX_SCENE_SECONDS:g} s; give fewer frames or a higher --frame-rate"
         )
     return Job(
+        rig_streams=None if streams == list(range(len(specs))) else tuple(streams),
         rigs=tuple(s.to_dict() for s in specs),
         recipe=rec.model_dump(mode="json"),
         recipe_base_dir=rec.base_dir,
@@ -798,6 +916,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--kitti-sequences", default=None, metavar="SPEC",
         help="SemanticKITTI layout: sequence numbers per split, e.g. train=0-7,val=8",
     )  # fmt: skip
+    parser.add_argument(
+        "--condition", action="append", type=_condition_arg, default=None, metavar="NAME:SEVERITY",
+        help="capture also (or, without 'clean', only) under this adverse condition, one corpus "
+        "<rig>-<name>-<severity> each; repeat; NAME:S+NAME:S combines; 'clean' = the rig as it is",
+    )  # fmt: skip
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -815,10 +938,31 @@ def _print_summary(summary: dict[str, Any], out: Path) -> None:
         print(f"time shares (worker time): {shares}")
 
 
+def parse_condition_group(text: str) -> tuple[ConditionRef, ...]:
+    """``clean`` -> ``()``; ``fog:2`` -> one condition; ``fog:2+wet_ground:1`` -> both in one corpus."""
+    text = str(text).strip()
+    if text == CLEAN:
+        return ()
+    refs = tuple(parse_condition(part, "--condition") for part in text.split("+"))
+    names = [r.name for r in refs]
+    if len(set(names)) != len(names):
+        raise UserError(f"--condition {text!r}: a condition is given twice; give one severity per condition")
+    return refs
+
+
+def _condition_arg(text: str) -> tuple[ConditionRef, ...]:
+    """argparse type of ``--condition``: :func:`parse_condition_group`."""
+    try:
+        return parse_condition_group(text)
+    except UserError as err:
+        raise argparse.ArgumentTypeError(str(err).removeprefix("--condition ")) from None
+
+
 def run(args: argparse.Namespace) -> int:
+    conditions = ((),) if not args.condition else tuple(dict.fromkeys(args.condition))
     job = make_job(
         args.rig, args.scene, args.scenes, args.frames, args.seed, args.format, args.keyframe_every,
-        args.shard, args.backend, args.frame_rate, args.nuscenes_version, args.kitti_sequences,
+        args.shard, args.backend, args.frame_rate, args.nuscenes_version, args.kitti_sequences, conditions,
     )  # fmt: skip
     summary = generate(job, args.out, workers=args.workers, progress=not args.quiet and sys.stderr.isatty())
     _print_summary(summary, args.out)

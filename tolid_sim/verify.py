@@ -200,14 +200,48 @@ class Thresholds:
 
 
 def _rig_noise(root: Path, thresholds: Thresholds) -> tuple[float, str]:
-    """(σ in metres, where it came from) for the derived thresholds of the corpus at ``root``."""
+    """(σ in metres, where it came from) for the derived thresholds of the corpus at ``root``: the rig's
+    range noise, combined under ``motion_blur`` with the mount's vibration (:func:`vibration_std`)."""
     if thresholds.lidar_noise_m is not None:
         return thresholds.lidar_noise_m, "--lidar-noise-m"
     try:
         manifest = json.loads((root / "manifest.json").read_text())
     except (OSError, ValueError):
         manifest = {}
+    sigma, source = _preset_noise(manifest)
+    vib = vibration_std(manifest)
+    if vib > 0:
+        return math.hypot(sigma, vib), f"{source} with motion_blur vibration {100 * vib:.1f} cm"
+    return sigma, source
+
+
+def vibration_std(manifest: Any) -> float:
+    """The std (m) of a point's displacement along any one direction under the manifest's
+    ``motion_blur`` condition (0 without it): the whole-sweep mount offset N(0, σ_t²) per axis plus the
+    per-column jitter (0.1 σ_t)² (:mod:`tolid_sim.conditions.registry`), i.e. σ_t·sqrt(1.01). A camera
+    sees a point moved by it along its ray (depth) and across (class at edges), so verify counts it as
+    range noise: the expected deviation of a motion-blurred corpus, not a defect."""
+    conditions = manifest.get("conditions") if isinstance(manifest, dict) else None
+    for c in conditions if isinstance(conditions, list) else []:
+        if isinstance(c, dict) and c.get("name") == "motion_blur":
+            std = (c.get("params") or {}).get("translation_std_m")
+            if isinstance(std, int | float) and math.isfinite(std) and std > 0:
+                return float(std) * math.sqrt(1.01)
+    return 0.0
+
+
+def _preset_noise(manifest: Any) -> tuple[float, str]:
+    """(σ, source) of the shipped preset the manifest's rig (or, under conditions, its base rig) names."""
     name = manifest.get("rig") if isinstance(manifest, dict) else None
+    if isinstance(name, str) and manifest.get("conditions"):
+        from .conditions import ConditionRef, ConditionSet
+
+        try:
+            refs = tuple(ConditionRef(c["name"], int(c["severity"])) for c in manifest["conditions"])
+            suffix = "-" + ConditionSet(refs).slug
+        except (KeyError, TypeError, ValueError, UserError):
+            suffix = ""
+        name = name.removesuffix(suffix) if suffix else name
     if isinstance(name, str) and re.fullmatch(r"[A-Za-z0-9_\-]+", name):  # a preset name, never a path
         from .presets import preset_dir
         from .spec import load_rig

@@ -133,6 +133,8 @@ FLAG_CASES: list[tuple[list[str], str]] = [
     (["--format", "kitti"], "--format"),
     *[(["--backend", v], "--backend") for v in ("optix", "", "EMBREE2")],
     (["--frames", "100000", "--frame-rate", "1"], "--frames"),
+    *[(["--condition", v], "--condition") for v in ("fog", "fog:4", "fog:0", "haze:1", "fog:x", "", ":2",
+                                                      "fog:2+fog:1", "snow:1.5", "clean:1")],
 ]
 
 
@@ -140,6 +142,26 @@ FLAG_CASES: list[tuple[list[str], str]] = [
 def test_generate_flags(extra, needle, tmp_path):
     expect_clean_error(main, [*GEN, "--out", str(tmp_path / "o"), *extra], needle)
     assert not (tmp_path / "o").exists()
+
+
+def test_generate_condition_the_rig_cannot_have(tmp_path):
+    """cross_sensor:3 keeps a quarter of the channels: 8 of the HDL-32E's 32, but 3 of a 12-channel
+    LiDAR, fewer than the 4 a sensor keeps: the rig is already too small (one line naming the flag)."""
+    rig = load_rig("nuscenes")
+    lidar = rig.lidar
+    small = lidar.model_copy(update={"beams": lidar.beams.model_copy(update={
+        "elevation_deg": lidar.beams.elevation_deg[:12], "azimuth_offset_deg": None, "time_offset_us": None,
+        "origin_offset_m": None})})  # fmt: skip
+    path = tmp_path / "twelve.yaml"
+    dump_rig(rig.model_copy(update={"name": "twelve", "lidars": [small]}), path)
+    out = tmp_path / "o"
+    msg = expect_clean_error(
+        main, [*GEN[:1], "--rig", str(path), "--scene", "urban", "--condition", "cross_sensor:3", "--out",
+               str(out)], "--condition",
+    )  # fmt: skip
+    assert "12 channels" in msg and "keep 3" in msg
+    assert not out.exists()
+    run_cli(main, ["check-spec", str(path)])  # the rig itself is fine
 
 
 def test_generate_names_and_outputs(scratch, tmp_path):

@@ -324,11 +324,15 @@ def nuscenes_consistency(
 
 def _opaque_points(lidar: LidarFrame) -> np.ndarray | None:
     """(N,) bool: the sweep's points on opaque surfaces first on their beam (``surface`` 0 in its sim/
-    file), None without one (every point counts)."""
+    file) and of a surface at all (not sim class ``weather`` or ``noise``: fog and snow returns,
+    crosstalk, mirror ghosts of adverse conditions, which no camera image shows), None without a sim/
+    file (every point counts)."""
+    from ..classes import SIM_INDEX
     from .nuscenes import sim_points
 
     sim = sim_points(lidar)
     surface = None if sim is None else sim.arrays.get("surface")
     if surface is None or len(surface) != len(lidar.points):
         return None
-    return surface == 0
+    airborne = np.isin(sim.arrays["sim_class"], [SIM_INDEX["weather"], SIM_INDEX["noise"]])
+    return (surface == 0) & ~airborne
