@@ -401,7 +401,7 @@ def _capture_lidars(
             if crosstalk is not None:
                 from .conditions.faults import add_crosstalk
 
-                sweep = add_crosstalk(sweep, lidar_spec, crosstalk, crng)
+                sweep = add_crosstalk(sweep, lidar_spec, crosstalk, crng, exclude_channels=dead)
         else:
             sweep = simulate_sweep(
                 session.compiled, session.data, lidar_spec, t_end, rng, backend=session.backend
