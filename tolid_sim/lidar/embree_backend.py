@@ -17,10 +17,16 @@ the transmissive ones up to that hit (the first transmissive hit in front of it,
 of the two is the first hit. A scene without transmissive geoms has no such scenes and traces exactly
 as before. Rays with origin offsets (``SweepRays.origin_offset_sensor``) start at their own points;
 moving bodies are culled with spheres grown by the largest offset (see :mod:`.origins`).
+
+Mirrored rays (``cast_sweep(rays, mirror)``): only the rays whose first hit is on a mirror geom are
+reflected there (:func:`.rays.mirror_rays`) and traced in one call each against the opaque static
+scene, the opaque movers (every body posed at the ray's slice time, culled ray by ray with its bounding
+sphere, :func:`_mirror_mover_rays`) and the ego (in its own frame at the ray's column time).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import math
 import weakref
@@ -32,6 +38,7 @@ import numpy as np
 from ..scene.core import EGO_BODY, CompiledScene, StaticTrajectory
 from . import kernels, origins
 from .errors import BackendUnavailable
+from .jit import njit
 from .meshes import (
     SceneMeshes,
     TriMesh,
@@ -41,7 +48,18 @@ from .meshes import (
     triangulate,
 )
 from .poses import poser_of
-from .rays import BLOCK, EgoDistanceCache, RayHits, SweepHits, SweepRays
+from .rays import (
+    BLOCK,
+    EgoDistanceCache,
+    MirrorRays,
+    RayHits,
+    SweepHits,
+    SweepRays,
+    check_mirror,
+    mirror_ego_frame,
+    mirror_fields,
+    mirror_rays,
+)
 
 try:
     from embreex import rtcore as _rtc
@@ -290,7 +308,8 @@ class EmbreeBackend:
         return normal
 
     # -- sweeps -------------------------------------------------------------------------------------
-    def cast_sweep(self, rays: SweepRays) -> SweepHits:
+    def cast_sweep(self, rays: SweepRays, mirror: np.ndarray | None = None) -> SweepHits:
+        mirror = check_mirror(mirror, self.compiled)
         C, M = rays.n_columns, rays.rays_per_column
         dirs_w = rays.dirs_world.reshape(-1, 3)
         pool = self._pool if rays.worker is None else None
@@ -316,12 +335,49 @@ class EmbreeBackend:
         if self._movers:
             self._cast_groups(rays, dist, geom, ng, front, pool)
         if front is None:
-            return SweepHits(dist.reshape(C, M), geom.reshape(C, M), ng.reshape(C, M, 3), ego)
-        first = front  # the first hit on anything, never farther than the opaque one behind it
-        return SweepHits(
-            first[0].reshape(C, M), first[1].reshape(C, M), first[2].reshape(C, M, 3), ego,
-            dist.reshape(C, M), geom.reshape(C, M), ng.reshape(C, M, 3),
-        )  # fmt: skip
+            hits = SweepHits(dist.reshape(C, M), geom.reshape(C, M), ng.reshape(C, M, 3), ego)
+        else:
+            first = front  # the first hit on anything, never farther than the opaque one behind it
+            hits = SweepHits(
+                first[0].reshape(C, M), first[1].reshape(C, M), first[2].reshape(C, M, 3), ego,
+                dist.reshape(C, M), geom.reshape(C, M), ng.reshape(C, M, 3),
+            )  # fmt: skip
+        if mirror is None:
+            return hits
+        mirrored = mirror_rays(rays, hits.dist, hits.geom, hits.normal, hits.ego_dist, mirror)
+        return dataclasses.replace(
+            hits, **mirror_fields((C, M), mirrored, *self._cast_mirror(rays, mirrored, pool))
+        )
+
+    def _cast_mirror(
+        self, rays: SweepRays, mirrored: MirrorRays, pool: ThreadPoolExecutor | None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(dist (R,) float32 from each reflected ray's start, inf: none; geom (R,) int32, -1: none;
+        normal (R, 3) float32 world frame, any length) of ``mirrored``'s rays against the opaque static
+        scene and movers, limited to ``mirrored.limit``; rays that meet the ego first meet nothing."""
+        if mirrored.n == 0:
+            return np.empty(0, np.float32), np.empty(0, np.int32), np.empty((0, 3), np.float32)
+        dist, geom, ng = self._static.trace(mirrored.start, mirrored.dirs, mirrored.limit, pool)
+        if self._movers:
+            k0 = rays.columns[0]
+            used, pose = np.unique(np.asarray(rays.column_slice)[k0 + mirrored.column], return_inverse=True)
+            P = rays.poser.pose_interp(self._group_mocap, np.asarray(rays.slice_time)[used])  # (U, G, 3, 4)
+            reach = np.where(np.isfinite(dist), dist, mirrored.limit).astype(np.float32)
+            org, d_l, limit, ray, pair, t0 = _mirror_mover_rays(
+                mirrored.start, mirrored.dirs, reach, pose.reshape(-1).astype(np.int64), P,
+                self._group_centre, self._group_radius, self._cell,
+            )  # fmt: skip
+            if ray.size:
+                d_h, g_h, n_h = self._mover_scene.trace(org, d_l, limit, pool)
+                P_pair = np.ascontiguousarray(P.reshape(-1, 3, 4))
+                kernels.merge_mover_hits(dist, geom, ng, ray, pair, t0, d_h, g_h, n_h, P_pair)
+        if not self._ego.empty:
+            o_e, d_e = mirror_ego_frame(rays, mirrored)
+            far = np.where(np.isfinite(dist), dist, mirrored.limit)
+            _, g_e, _ = self._ego.trace(o_e, d_e, far, pool)
+            blocked = g_e >= 0
+            dist[blocked], geom[blocked], ng[blocked] = np.inf, -1, 0.0
+        return dist, geom, ng
 
     def _cast_groups(
         self,
@@ -405,3 +461,75 @@ class EmbreeBackend:
         if self._pool is not None:
             self._pool.shutdown(wait=False)
             self._pool = None
+
+
+@njit
+def _sphere_clip(
+    start: np.ndarray,
+    dirs: np.ndarray,
+    reach: np.ndarray,
+    i: int,
+    P: np.ndarray,
+    centre: np.ndarray,
+    radius: np.ndarray,
+    g: int,
+    o: np.ndarray,
+    d: np.ndarray,
+) -> tuple[float, float]:
+    """(t0, length) of ray ``i`` (``start``/``dirs`` world frame, up to ``reach[i]``) clipped to the
+    bounding sphere of body ``g`` posed by ``P (3, 4)`` (length <= 0: it misses); ``o``/``d`` get the
+    ray's origin relative to the sphere centre and its direction, both in the body frame."""
+    rx, ry, rz = start[i, 0] - P[0, 3], start[i, 1] - P[1, 3], start[i, 2] - P[2, 3]
+    for c in range(3):
+        o[c] = P[0, c] * rx + P[1, c] * ry + P[2, c] * rz - centre[g, c]
+        d[c] = P[0, c] * dirs[i, 0] + P[1, c] * dirs[i, 1] + P[2, c] * dirs[i, 2]
+    b = o[0] * d[0] + o[1] * d[1] + o[2] * d[2]
+    disc = b * b - (o[0] * o[0] + o[1] * o[1] + o[2] * o[2] - radius[g] * radius[g])
+    if disc < 0:
+        return 0.0, -1.0
+    root = math.sqrt(disc)
+    t0 = max(-b - root, 0.0)
+    return t0, min(reach[i] - t0, -b + root - t0 + 1e-3)
+
+
+@njit
+def _mirror_mover_rays(
+    start: np.ndarray,
+    dirs: np.ndarray,
+    reach: np.ndarray,
+    pose: np.ndarray,
+    P: np.ndarray,
+    centre: np.ndarray,
+    radius: np.ndarray,
+    cell: np.ndarray,
+):  # type: ignore[no-untyped-def]
+    """The reflected rays ``start``/``dirs (R, 3)`` (world frame, each up to ``reach (R,)``) that meet
+    a moving body's bounding sphere, brought into the body's frame (posed by ``P[pose[i], g]``, ``P
+    (U, G, 3, 4)``), clipped to the sphere and shifted into the body's ``cell``: (org (n, 3) f32, dir
+    (n, 3) f32, limit (n,) f32, ray (n,) i64, pair (n,) i64 = pose·G + g, t0 (n,) f64 the distance of
+    the sphere entry from the start), as :func:`.kernels.mover_rays` returns them."""
+    R, G = start.shape[0], centre.shape[0]
+    o, d = np.empty(3), np.empty(3)
+    n = 0
+    for i in range(R):
+        for g in range(G):
+            if _sphere_clip(start, dirs, reach, i, P[pose[i], g], centre, radius, g, o, d)[1] > 0:
+                n += 1
+    org = np.empty((n, 3), np.float32)
+    dl = np.empty((n, 3), np.float32)
+    limit = np.empty(n, np.float32)
+    ray_out = np.empty(n, np.int64)
+    pair_out = np.empty(n, np.int64)
+    t0_out = np.empty(n, np.float64)
+    j = 0
+    for i in range(R):
+        for g in range(G):
+            t0, lim = _sphere_clip(start, dirs, reach, i, P[pose[i], g], centre, radius, g, o, d)
+            if lim <= 0:
+                continue
+            for c in range(3):
+                org[j, c] = o[c] + t0 * d[c] + cell[g, c]
+                dl[j, c] = d[c]
+            limit[j], ray_out[j], pair_out[j], t0_out[j] = lim, i, pose[i] * G + g, t0
+            j += 1
+    return org, dl, limit, ray_out, pair_out, t0_out

@@ -11,11 +11,19 @@ model whose geom groups it rewrites (opaque geoms in :data:`OPAQUE_GROUP`, trans
 the first opaque hit and the first transmissive hit, exactly; the nearer is the first hit. Scenes
 without transmissive geoms cast once on the compiled model, as before. Rays with origin offsets
 (``SweepRays.origin_offset_sensor``) are cast one ``mj_multiRay`` per distinct origin of a column.
+
+Mirrored rays (``cast_sweep(rays, mirror)``): the rays whose first hit is on a mirror geom are
+reflected there (:func:`.rays.mirror_rays`); each starts at its own point, and MuJoCo casts rays from
+one origin per call, so they are cast one ``mj_ray`` each (grouped by time slice, one ``mj_kinematics``
+per slice, split over the threads), against the opaque geoms and then against the ego body in its own
+frame (an ``MjData`` per thread whose ego sits at the origin).
 """
 
 from __future__ import annotations
 
 import copy
+import dataclasses
+import threading
 from concurrent.futures import ThreadPoolExecutor
 
 import mujoco
@@ -25,7 +33,17 @@ from ..scene.core import EGO_BODY, EGO_GEOM_GROUP, CompiledScene
 from . import meshes
 from .origins import ego_frame_origins
 from .poses import mocap_pos_quat
-from .rays import EgoDistanceCache, RayHits, SweepHits, SweepRays
+from .rays import (
+    EgoDistanceCache,
+    MirrorRays,
+    RayHits,
+    SweepHits,
+    SweepRays,
+    check_mirror,
+    mirror_ego_frame,
+    mirror_fields,
+    mirror_rays,
+)
 
 _EGO_CACHE = 8
 OPAQUE_GROUP, TRANSMISSIVE_GROUP = 0, 1
@@ -60,6 +78,8 @@ class MujocoBackend:
         self.threads = max(1, int(threads))
         self._pool: ThreadPoolExecutor | None = None
         self._ego_cache = EgoDistanceCache(_EGO_CACHE)
+        self._ego_datas: list[mujoco.MjData] = []
+        self._ego_lock = threading.Lock()
 
     def set_threads(self, threads: int) -> None:
         """Cast with ``threads`` threads (one MjData each) from now on."""
@@ -73,6 +93,7 @@ class MujocoBackend:
             self._datas = [mujoco.MjData(self.model) for _ in range(self.threads)]
             for d in self._datas:
                 mujoco.mj_kinematics(self.model, d)
+            self._ego_datas = []
 
     def prepare(self, compiled: CompiledScene) -> None:
         m = compiled.model
@@ -94,6 +115,7 @@ class MujocoBackend:
             self._no_ego_groups = _group_mask(OPAQUE_GROUP)  # the opaque geoms only
             self._trans_groups = _group_mask(TRANSMISSIVE_GROUP)
         self._ego_cache.clear()
+        self._ego_datas = []
         if self.threads > 1 and self._pool is None:
             self._pool = ThreadPoolExecutor(self.threads, thread_name_prefix="mjray")
 
@@ -117,7 +139,8 @@ class MujocoBackend:
         return _finish(dist, geom, normal, max_range)
 
     # -- sweeps -------------------------------------------------------------------------------------
-    def cast_sweep(self, rays: SweepRays) -> SweepHits:
+    def cast_sweep(self, rays: SweepRays, mirror: np.ndarray | None = None) -> SweepHits:
+        mirror = check_mirror(mirror, self.compiled)
         C, M = rays.n_columns, rays.rays_per_column
         pos, quat = mocap_pos_quat(rays.poser.all(rays.slice_time))  # (S, n_mocap, 3), (S, n_mocap, 4)
         origins = np.ascontiguousarray(rays.T_world_from_sensor[:, :3, 3])
@@ -172,11 +195,90 @@ class MujocoBackend:
             opaque.dist[on_ego], opaque.geom[on_ego], opaque.normal[on_ego] = np.inf, -1, 0.0
         shaped = [(h.dist.reshape(C, M), h.geom.reshape(C, M), h.normal.reshape(C, M, 3)) for h in hits]
         if len(hits) == 1:
-            return SweepHits(*shaped[0], ego_dist)
-        (d_b, g_b, n_b), (d_t, g_t, n_t) = shaped
-        t = d_t < d_b
-        first = (np.where(t, d_t, d_b), np.where(t, g_t, g_b), np.where(t[..., None], n_t, n_b))
-        return SweepHits(*first, ego_dist, d_b, g_b, n_b)
+            result = SweepHits(*shaped[0], ego_dist)
+        else:
+            (d_b, g_b, n_b), (d_t, g_t, n_t) = shaped
+            t = d_t < d_b
+            first = (np.where(t, d_t, d_b), np.where(t, g_t, g_b), np.where(t[..., None], n_t, n_b))
+            result = SweepHits(*first, ego_dist, d_b, g_b, n_b)
+        if mirror is None:
+            return result
+        mirrored = mirror_rays(rays, result.dist, result.geom, result.normal, result.ego_dist, mirror)
+        cast = self._cast_mirror(rays, mirrored, pos, quat, slices)
+        return dataclasses.replace(result, **mirror_fields((C, M), mirrored, *cast))
+
+    def _cast_mirror(
+        self, rays: SweepRays, mirrored: MirrorRays, pos: np.ndarray, quat: np.ndarray, slices: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(dist (R,) from each reflected ray's start, inf: none; geom (R,) int32, -1: none; normal
+        (R, 3) world frame) of ``mirrored``'s rays against the opaque geoms, each column's agents posed
+        by its slice (``pos``/``quat`` (S, n_mocap, ·), ``slices (C,)``), limited to ``mirrored.limit``;
+        rays that meet the ego first meet nothing."""
+        n = mirrored.n
+        dist, geom, normal = np.full(n, np.inf), np.full(n, -1, np.int32), np.zeros((n, 3))
+        if n == 0:
+            return dist, geom, normal
+        sl = slices[mirrored.column]
+        order = np.argsort(sl, kind="stable")
+        start, dirs, limit = mirrored.start, mirrored.dirs, mirrored.limit
+        has_ego = self._ego_body >= 0 and self.model.body_mocapid[self._ego_body] >= 0
+        if has_ego:
+            o_e, d_e = (np.ascontiguousarray(a) for a in mirror_ego_frame(rays, mirrored))
+        groups = self._no_ego_groups
+
+        def work(a: int, b: int, d: mujoco.MjData, ego: mujoco.MjData | None) -> None:
+            last = -1
+            gid = np.empty(1, np.int32)
+            nrm = np.empty(3)
+            for i in order[a:b]:
+                s = int(sl[i])
+                if s != last:
+                    d.mocap_pos[:] = pos[s]
+                    d.mocap_quat[:] = quat[s]
+                    mujoco.mj_kinematics(self.model, d)
+                    last = s
+                r = mujoco.mj_ray(self.model, d, start[i], dirs[i], groups, 1, -1, gid, nrm)
+                far = limit[i]
+                if 0 <= r <= far:
+                    far = r
+                    if self._is_ego[gid[0]]:  # ego-subtree geoms outside the ego group block it
+                        continue
+                    dist[i], geom[i], normal[i] = r, gid[0], nrm
+                if ego is not None:
+                    r_e = mujoco.mj_ray(self.model, ego, o_e[i], d_e[i], self._ego_groups, 1, -1, gid, None)
+                    if 0 <= r_e <= far:
+                        dist[i], geom[i], normal[i] = np.inf, -1, 0.0
+
+        datas = self._datas if rays.worker is None else [self._datas[rays.worker % len(self._datas)]]
+        egos = self._ego_data_list() if has_ego else [None] * len(self._datas)
+        egos = egos if rays.worker is None else [egos[rays.worker % len(egos)]]
+        parts = len(datas) if self._pool is not None and rays.worker is None and n > 1 else 1
+        bounds = np.linspace(0, n, parts + 1).astype(int)
+        if parts == 1:
+            work(0, n, datas[0], egos[0])
+        else:
+            futures = [
+                self._pool.submit(work, int(a), int(b), d, e)
+                for a, b, d, e in zip(bounds[:-1], bounds[1:], datas, egos, strict=True)
+            ]
+            for f in futures:
+                f.result()
+        return dist, geom, normal
+
+    def _ego_data_list(self) -> list[mujoco.MjData]:
+        """One ``MjData`` per thread whose ego body sits at the origin (made on first use)."""
+        with self._ego_lock:
+            if len(self._ego_datas) != len(self._datas):
+                mid = int(self.model.body_mocapid[self._ego_body])
+                datas = []
+                for _ in self._datas:
+                    d = mujoco.MjData(self.model)
+                    d.mocap_pos[mid] = 0.0
+                    d.mocap_quat[mid] = (1.0, 0.0, 0.0, 0.0)
+                    mujoco.mj_kinematics(self.model, d)
+                    datas.append(d)
+                self._ego_datas = datas
+            return self._ego_datas
 
     def ego_distances(self, rays: SweepRays) -> np.ndarray:
         """(C, M) distance from each ray's origin to the ego body along the ray (inf if never), cached."""

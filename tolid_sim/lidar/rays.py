@@ -12,6 +12,7 @@ import mujoco
 import numpy as np
 
 from ..scene.core import CompiledScene
+from .errors import LidarError
 from .kernels import world_directions
 from .origins import largest_norm, world_origins
 from .poses import MocapPoser
@@ -137,7 +138,16 @@ class SweepHits:
     transmissive surface between them is skipped. The ego body is opaque whatever its transmission:
     where ``ego_dist`` <= ``dist`` (or <= ``dist_behind``) the ray (or what it meets behind the
     transmissive hit) ends on the ego, and the hit fields there are not meaningful (Embree reports
-    nothing beyond the ego, MuJoCo may)."""
+    nothing beyond the ego, MuJoCo may).
+
+    Mirrored rays (``cast_sweep(rays, mirror)``, :func:`mirror_rays`): where the first hit (``geom``, in
+    front of the ego) is on a mirror geom (``mirror[geom]``: a wet road), the ray reflected there about
+    the surface normal is cast against the opaque geoms; ``dist_mirror`` (float32) is the total path
+    d1 + d2 from the ray's origin to what the reflected ray meets (``inf`` where the first hit is no
+    mirror, or the reflected ray meets nothing within ``max_range`` of total path, or meets the ego),
+    ``geom_mirror`` (int32, -1 there), ``normal_mirror`` (C, M, 3) float32 its *unit* world normal
+    facing the reflected ray (zero there) and ``cos_mirror`` (float32) |cos| of the reflected ray's
+    incidence on it (0 there). All four are None when no ``mirror`` was given."""
 
     dist: np.ndarray
     geom: np.ndarray
@@ -146,6 +156,139 @@ class SweepHits:
     dist_behind: np.ndarray | None = None
     geom_behind: np.ndarray | None = None
     normal_behind: np.ndarray | None = None
+    dist_mirror: np.ndarray | None = None
+    geom_mirror: np.ndarray | None = None
+    normal_mirror: np.ndarray | None = None
+    cos_mirror: np.ndarray | None = None
+
+
+MIRROR_LIFT_M = 1e-3
+"""Height (m) above a mirror surface at which its reflected ray starts, so that it cannot meet that
+surface again: 100x the float32 rounding of an Embree hit point 100 m from the world origin
+(2^-24 · 100 m = 6e-6 m, plus Embree's own intersection error of a few ulp)."""
+MIRROR_START_MAX_M = 0.5
+"""Longest stretch (m) of the reflected ray skipped to reach :data:`MIRROR_LIFT_M` (grazing beams:
+at 0.5 m the beam meets the road at under 0.12 deg, farther than any preset's range from a 1.7 m mount)."""
+
+
+@dataclass(frozen=True)
+class MirrorRays:
+    """The reflected rays of a sweep's (or chunk's) first hits on mirror geoms, R of them.
+
+    ``index (R,) int64``: the ray in the flat (C·M) grid; ``column (R,) int64``: its column (local to
+    the chunk); ``start (R, 3) float64``: where the reflected ray starts (world frame): the hit point
+    p = o + d1·d moved s along the reflected direction (s = :data:`MIRROR_LIFT_M` / (d'·n̂), at most
+    :data:`MIRROR_START_MAX_M`); ``dirs (R, 3) float64`` the unit reflected direction
+    d' = d − 2 (d·n̂) n̂ (n̂ the unit normal facing the incoming ray); ``lead (R,) float64`` the path
+    d1 + s already travelled at ``start``; ``limit (R,) float64`` the farthest the reflected ray may
+    travel from ``start`` (``max_range`` − ``lead``, > 0)."""
+
+    index: np.ndarray
+    column: np.ndarray
+    start: np.ndarray
+    dirs: np.ndarray
+    lead: np.ndarray
+    limit: np.ndarray
+
+    @property
+    def n(self) -> int:
+        return int(self.index.shape[0])
+
+
+def check_mirror(mirror: np.ndarray | None, compiled: CompiledScene) -> np.ndarray | None:
+    """``mirror`` as a (ngeom,) bool array (None stays None); raises :class:`LidarError` if it is not
+    one boolean per geom of ``compiled``."""
+    if mirror is None:
+        return None
+    a = np.asarray(mirror)
+    G = int(compiled.model.ngeom)
+    if a.dtype != np.bool_ or a.shape != (G,):
+        raise LidarError(
+            f"mirror must be a ({G},) bool array (one flag per geom of the compiled scene); "
+            f"got {a.dtype} of shape {a.shape}"
+        )
+    return a
+
+
+def mirror_rays(
+    rays: SweepRays,
+    dist: np.ndarray,
+    geom: np.ndarray,
+    normal: np.ndarray,
+    ego_dist: np.ndarray,
+    mirror: np.ndarray,
+) -> MirrorRays:
+    """The reflected rays of the first hits (``dist``, ``geom``, ``normal``: (C, M) or flat, as
+    :class:`SweepHits` holds them) that lie on a ``mirror`` geom in front of the ego (``dist`` <
+    ``ego_dist``) and leave room within ``rays.max_range``; see :class:`MirrorRays`."""
+    d1 = np.asarray(dist).reshape(-1)
+    g = np.asarray(geom).reshape(-1)
+    on = (g >= 0) & mirror[np.maximum(g, 0)] & (d1 < np.asarray(ego_dist).reshape(-1))
+    idx = np.flatnonzero(on)
+    M = rays.rays_per_column
+    col = idx // M
+    d = rays.dirs_world.reshape(-1, 3)[idx].astype(np.float64)
+    n = normalise_rows(np.asarray(normal, dtype=np.float64).reshape(-1, 3)[idx])
+    dn = np.einsum("ij,ij->i", d, n)
+    n[dn > 0] *= -1.0  # n̂ faces the incoming ray
+    rise = np.abs(dn)  # d'·n̂ = −d·n̂ > 0: how fast the reflected ray leaves the surface
+    refl = normalise_rows(d + 2.0 * rise[:, None] * n)
+    if rays.origins_world is None:
+        o = np.asarray(rays.T_world_from_sensor, dtype=np.float64)[col, :3, 3]
+    else:
+        o = rays.origins_world.reshape(-1, 3)[idx]
+    r1 = d1[idx].astype(np.float64)
+    with np.errstate(divide="ignore"):
+        s = np.minimum(MIRROR_LIFT_M / rise, MIRROR_START_MAX_M)
+    lead = r1 + s
+    limit = float(rays.max_range) - lead
+    keep = (rise > 0) & (limit > 0)
+    start = o[keep] + r1[keep, None] * d[keep] + s[keep, None] * refl[keep]
+    return MirrorRays(idx[keep], col[keep], start, refl[keep], lead[keep], limit[keep])
+
+
+def mirror_ego_frame(rays: SweepRays, mirrored: MirrorRays) -> tuple[np.ndarray, np.ndarray]:
+    """(start (R, 3), dirs (R, 3)) float64 of the reflected rays in the ego body's frame at their
+    column's time (``T_ego_from_sensor @ T_world_from_sensor[k]^-1``: the ego is rigid to the sensor)."""
+    T = np.asarray(rays.T_world_from_sensor, dtype=np.float64)[mirrored.column]
+    R_t = np.swapaxes(T[:, :3, :3], 1, 2)  # sensor from world
+    o_s = np.einsum("rij,rj->ri", R_t, mirrored.start - T[:, :3, 3])
+    d_s = np.einsum("rij,rj->ri", R_t, mirrored.dirs)
+    E = np.asarray(rays.T_ego_from_sensor, dtype=np.float64)
+    return o_s @ E[:3, :3].T + E[:3, 3], d_s @ E[:3, :3].T
+
+
+def mirror_fields(
+    shape: tuple[int, int],
+    rays: MirrorRays,
+    dist: np.ndarray,
+    geom: np.ndarray,
+    normal: np.ndarray,
+) -> dict[str, np.ndarray]:
+    """The ``*_mirror`` fields of :class:`SweepHits` (grid ``shape`` (C, M)) from the reflected rays'
+    hits: ``dist (R,)`` from their start (inf: none), ``geom (R,)`` (-1: none), ``normal (R, 3)`` any
+    length (world frame)."""
+    C, M = shape
+    out_d = np.full(C * M, np.inf, np.float32)
+    out_g = np.full(C * M, -1, np.int32)
+    out_n = np.zeros((C * M, 3), np.float32)
+    out_c = np.zeros(C * M, np.float32)
+    hit = np.flatnonzero((np.asarray(geom) >= 0) & np.isfinite(dist))
+    if hit.size:
+        n = normalise_rows(np.asarray(normal, dtype=np.float64)[hit])
+        cos = np.einsum("ij,ij->i", n, rays.dirs[hit])
+        n[cos > 0] *= -1.0  # facing the reflected ray
+        at = rays.index[hit]
+        out_d[at] = rays.lead[hit] + np.asarray(dist, dtype=np.float64)[hit]
+        out_g[at] = np.asarray(geom)[hit]
+        out_n[at] = n
+        out_c[at] = np.abs(cos)
+    return {
+        "dist_mirror": out_d.reshape(C, M),
+        "geom_mirror": out_g.reshape(C, M),
+        "normal_mirror": out_n.reshape(C, M, 3),
+        "cos_mirror": out_c.reshape(C, M),
+    }
 
 
 class EgoDistanceCache:
@@ -198,10 +341,12 @@ class RayCaster(Protocol):
         """First hits of rays ``origins (R, 3)`` + t · ``dirs (R, 3)`` (unit, world frame) against the
         scene as posed by the last :meth:`update`, the ego body included."""
 
-    def cast_sweep(self, rays: SweepRays) -> SweepHits:
+    def cast_sweep(self, rays: SweepRays, mirror: np.ndarray | None = None) -> SweepHits:
         """All rays of a (rolling) sweep, each column against the agents at its slice's poses, each ray
         from its origin (``rays.origin_offset_sensor``); the ``*_behind`` fields filled exactly when the
-        scene has transmissive geoms."""
+        scene has transmissive geoms; the ``*_mirror`` fields exactly when ``mirror`` ((ngeom,) bool:
+        the mirror geoms) is given (the reflected rays of first hits on them, cast against the opaque
+        geoms and the ego as posed at their column's time)."""
 
     def ego_distances(self, rays: SweepRays) -> np.ndarray:
         """(C, M) distance along each ray of a whole sweep, from its origin, to the ego body (inf if
