@@ -211,3 +211,45 @@ def test_rig_sessions_do_not_share_changes(scene, rig) -> None:  # type: ignore[
         assert all(v.size == 0 for v in _changed(before, _state(other)).values())
     again = compile_for_rig(scene, rig)  # a later session compiles the untouched scene spec
     assert all(v.size == 0 for v in _changed(before_b, _state(again)).values())
+
+
+def _render(compiled, rig, t: float = 2.0):  # type: ignore[no-untyped-def]
+    from tolid_sim.camera import RigRenderer
+
+    with RigRenderer(compiled, rig) as r:
+        data = compiled.new_data(t)
+        return [r.render(data, name, t) for name in r.camera_names]
+
+
+def test_cameras_show_the_world_conditions(scene, rig) -> None:  # type: ignore[no-untyped-def]
+    from tolid_sim.camera.rig import scale_rig
+
+    small = scale_rig(rig, 0.1)  # 160 x 90 px per camera
+    clean = compile_for_rig(scene, small)
+    wet = compile_for_rig(scene, small)
+    world.apply_world_conditions(
+        wet, ConditionSet((ConditionRef("wet_ground", 3),)), np.random.default_rng(0)
+    )
+    snowy = compile_for_rig(scene, small)
+    conds = ConditionSet((ConditionRef("snow", 3), ConditionRef("incomplete_echo", 3)))
+    dark = world.apply_world_conditions(snowy, conds, np.random.default_rng(0))["incomplete_echo"]
+    frames = {k: _render(c, small) for k, c in (("clean", clean), ("wet", wet), ("snow", snowy))}
+
+    def mean_of(key: str, mask_of) -> float:  # type: ignore[no-untyped-def]
+        pix = [f.rgb[mask_of(g)] for f, g in zip(frames[key], frames["clean"], strict=True)]
+        return float(np.concatenate(pix).astype(np.float64).mean())
+
+    def road(f):  # type: ignore[no-untyped-def]
+        return f.sim_class == SIM_INDEX["road"]
+
+    def dark_paint(f):  # type: ignore[no-untyped-def]
+        return np.isin(f.geom, world.paint_geoms(snowy, np.asarray(dark["dark_instances"])))
+
+    assert sum(int(road(f).sum()) for f in frames["clean"]) > 1000
+    assert sum(int(dark_paint(f).sum()) for f in frames["clean"]) > 50
+    r_clean, r_wet, r_snow = (mean_of(k, road) for k in ("clean", "wet", "snow"))
+    p_clean, p_dark = mean_of("clean", dark_paint), mean_of("snow", dark_paint)
+    # measured (llvmpipe, MuJoCo's lighting): road 84.6 clean, 53.5 wet, 239.1 snow; paint 95.1 -> 5.0
+    assert r_snow > 2.2 * r_clean  # white snow on grey asphalt
+    assert r_wet < 0.75 * r_clean  # darker wet asphalt (colour x 0.6, plus its reflections)
+    assert p_dark < 0.2 * p_clean
