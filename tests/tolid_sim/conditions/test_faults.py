@@ -10,7 +10,7 @@ from scipy import stats
 
 from tolid_sim.classes import SIM_INDEX
 from tolid_sim.conditions import ConditionRef, ConditionSet, faults
-from tolid_sim.errors import SpecError
+from tolid_sim.errors import SpecError, UserError
 from tolid_sim.lidar import make_backend, simulate_sweep
 from tolid_sim.lidar.pattern import pattern_of
 from tolid_sim.lidar.testing import make_lidar, plane_scene
@@ -227,3 +227,23 @@ def test_crosstalk_refuses_another_spec() -> None:
     with pytest.raises(ValueError, match="lidar_under_conditions"):
         faults.add_crosstalk(sweep, make_lidar(channels=4, columns=100), {"beam_fraction": 0.01},
                              np.random.default_rng(0))  # fmt: skip
+
+
+def test_cross_sensor_uniform_beams_and_an_invalid_cut() -> None:
+    lidar = make_lidar(channels=32, columns=1000, elevation=(-30.0, 10.0))
+    small = faults.cross_sensor_lidar(lidar, 2)
+    assert isinstance(small.beams.elevation_deg, list) and small.n_channels == 16
+    np.testing.assert_allclose(small.beams.elevations(), lidar.beams.elevations()[::2], atol=1e-12)
+    assert small.azimuth.columns == 500
+    narrow = make_lidar(channels=16, columns=1, fov_deg=1.0, azimuth={"fov_deg": 1.0, "resolution_deg": 0.6})
+    with pytest.raises(UserError, match=r"cross_sensor:1: LiDAR 'TEST_LIDAR'.*resolution_deg"):
+        faults.cross_sensor_lidar(narrow, 1)
+
+
+def test_crosstalk_time_of_a_sweep_without_rolling() -> None:
+    lidar = make_lidar(channels=8, columns=100, elevation=(-20.0, -2.0), rolling=False)
+    before = _sweep(lidar)
+    after = faults.add_crosstalk(before, lidar, {"beam_fraction": 0.1}, np.random.default_rng(0))
+    noise = _check_crosstalk(before, after, lidar, k=80)
+    np.testing.assert_array_equal(after.time[noise], pattern_of(lidar).period)
+    np.testing.assert_array_equal(np.unique(before.time), pattern_of(lidar).period)
