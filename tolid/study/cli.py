@@ -4,6 +4,7 @@
                 [--config tiny|paper] [--train-scenes N] [--val-scenes N] [--frames N] [--mix all|RIG+RIG ...]
                 [--seed S] [--workers W] [--teacher random|oracle ...] [--pretrain-seeds P]
                 [--teacher-checkpoint PATH.pth --student-checkpoint PATH.pth]
+                [--condition NAME:SEVERITIES ...]
 
 Rows: the random-init backbone, and one pretrained backbone per teacher (default: ``random``, a seeded
 random ViT, and ``oracle``, simulator labels) and mix; with DINOv2 checkpoints a ``dinov2`` row too.
@@ -11,6 +12,10 @@ random ViT, and ``oracle``, simulator labels) and mix; with DINOv2 checkpoints a
 Ablations apply to every backbone of the study (random-init included) through the pretraining
 configuration: ``--pretrain-set model.lift=naive`` (naive instead of masked bilinear lifting) and
 ``--pretrain-set model.deep_op=fp`` (Frustum Pooling instead of Attention at the deeper stages).
+
+``--condition fog:1,2,3 --condition snow:2`` also captures the val split under those conditions and
+severities and reports Robo3D's corruption error and resilience rate of every backbone against random-init
+(:mod:`tolid.study.robustness`).
 
 The work is in :mod:`tolid.study.study`; this module is the command registered in :mod:`tolid.cli`.
 """
@@ -77,6 +82,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--workers", type=bounded_int(1, MAX_WORKERS), default=None, help="generator worker processes"
     )
+    parser.add_argument(
+        "--condition",
+        action="append",
+        default=None,
+        metavar="NAME:SEVERITIES",
+        help="also evaluate every probe on the val split under this adverse condition at these severities "
+        "(repeat), e.g. fog:1,2,3 or snow:2; reports Robo3D's CE, RR, mCE and mRR against random-init",
+    )
     _add_row_arguments(parser)
 
 
@@ -128,6 +141,8 @@ def run(args: argparse.Namespace) -> int:
         changes["rigs"] = tuple(args.rig)
     if args.teacher:
         changes["teachers"] = tuple(dict.fromkeys(args.teacher))
+    if args.condition:
+        changes["conditions"] = tuple(args.condition)
     for key in ("scene", "train_scenes", "val_scenes", "frames", "classes", "seed", "workers",
                 "teacher_checkpoint", "student_checkpoint", "pretrain_seeds"):  # fmt: skip
         value = getattr(args, key)

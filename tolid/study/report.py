@@ -6,6 +6,11 @@ the random-teacher row, over the whole matrix, its diagonal (probe trained and e
 in-domain) and its off-diagonal cells (cross-sensor), in mIoU points. It is computed from the scene-level
 bootstrap (:mod:`tolid.study.bootstrap`), never written by hand: "helped" when the whole 95 % interval
 of the difference lies above 0, "hurt" when it lies below, "no clear effect" otherwise.
+
+With ``--condition``, a robustness section: per rig a table of every backbone's Robo3D scores (CE and RR
+per condition, mCE, mRR against random-init, :mod:`tolid.study.robustness`) and of its mIoU under each
+condition and severity; ``results.json`` gets their ``robustness`` entry
+(:meth:`tolid.study.robustness.Robustness.to_dict`).
 """
 
 from __future__ import annotations
@@ -18,6 +23,7 @@ import numpy as np
 
 from .bootstrap import GROUPS, SceneBootstrap
 from .results import StudyResult
+from .robustness import Robustness
 from .sensor_distance import plot_transfer_vs_distance, rank_correlation, transfer_drop
 
 __all__ = ["write_report", "matrix_table", "call", "RESOLVE_POINTS"]
@@ -259,6 +265,8 @@ def write_report(result: StudyResult) -> Path:
     lines += ["![cross-sensor matrices](heatmap.png)", ""]
     dist_lines, dist_record = _distance_section(result)
     lines += dist_lines
+    if result.robustness is not None:
+        lines += _robustness_section(result.robustness, result.backbones)
     lines += _run_lines(result)
     path = out / "report.md"
     path.write_text("\n".join(lines))
@@ -271,10 +279,77 @@ def write_report(result: StudyResult) -> Path:
         "comparisons": {k: _plain(v) for k, v in comparisons.items()},
         "seconds": result.seconds,
         **dist_record,
+        **({"robustness": result.robustness.to_dict()} if result.robustness is not None else {}),
         **info,
     }
     (out / "results.json").write_text(json.dumps(record, indent=2, default=str) + "\n")
     return path
+
+
+def _percent_cell(value: float, interval: np.ndarray) -> str:
+    """``value`` (a fraction) in percent with its ``[lo, hi]`` interval."""
+    lo, hi = interval
+    return f"{_pct(100 * value, False)} [{_pct(100 * lo, False)}, {_pct(100 * hi, False)}]"
+
+
+def _robustness_section(rob: Robustness, backbones: list[str]) -> list[str]:
+    """Markdown lines: per rig, every backbone's Robo3D CE and RR per condition, mCE and mRR (with 95 %
+    intervals and the range over probe seeds), then its mIoU under each condition and severity."""
+    levels = "; ".join(f"{c} {', '.join(map(str, s))}" for c, s in rob.levels.items())
+    partial = [c for c, s in rob.levels.items() if len(s) < 3]
+    lines = [
+        "## Robustness under adverse conditions (Robo3D)",
+        "",
+        "Each probe trained on a rig's clean train split is also evaluated on that rig's val split captured "
+        f"under each condition (the same {rob.scenes} val scenes and trajectories; conditions and "
+        f"severities: {levels}; `tolid_sim/conditions/registry.py` cites their parameters). Robo3D's "
+        "metrics (Kong et al., ICCV 2023, `docs/GET_STARTED.md`): corruption error CE_i = sum_l (1 - "
+        f"mIoU_i,l) / sum_l (1 - mIoU_i,l of {rob.baseline}) (lower is better; {rob.baseline} is 100 % by "
+        "definition), resilience rate RR_i = sum_l mIoU_i,l / (L_i x clean mIoU) (higher is better), mCE "
+        f"and mRR their means over the {len(rob.levels)} condition(s); L_i is the number of severities "
+        "evaluated for condition i. The same linear-probe protocol for every backbone; mIoU of the whole "
+        "val split as above.",
+        "",
+    ]
+    notes = []
+    if partial or len(rob.levels) != 8:
+        notes.append(
+            f"Robo3D scores 8 corruptions at 3 severities each; this study has {len(rob.levels)} condition(s)"
+            + (f" and fewer severities for {', '.join(partial)}" if partial else "")
+            + ", so its mCE and mRR are not comparable with Robo3D's tables."
+        )
+    if rob.scenes < MIN_JUDGED_SCENES:
+        notes.append(
+            f"With only {rob.scenes} val scene(s) the 95 % intervals (paired scene bootstrap, "
+            f"{rob.draws} draws) are coarse and tend to be too narrow."
+        )
+    if any("random teacher" in n for n in backbones):
+        notes.append(
+            "The random-teacher row distils an untrained ViT: its robustness is not evidence for the method."
+        )
+    if notes:
+        lines += [" ".join(notes), ""]
+    for a, rig in enumerate(rob.rigs):
+        head = ["clean mIoU"] + [f"{c} {m}" for c in rob.levels for m in ("CE", "RR")]
+        head += ["mCE", "mRR", "mCE over probe seeds"]
+        lines += [f"### {rig}", "", "| backbone | " + " | ".join(head) + " |", "|---|" + "---:|" * len(head)]
+        for n in rob.backbones:
+            sc, iv, seeds = rob.scores(n), rob.intervals(n), rob.scores(n, "seeds")
+            cells = [_percent_cell(rob.miou[n][a, 0], iv["miou"][a, 0])]
+            for i in range(len(rob.levels)):
+                cells += [_percent_cell(sc[k][a, i], iv[k][a, i]) for k in ("ce", "rr")]
+            cells += [_percent_cell(sc[k][a], iv[k][a]) for k in ("mce", "mrr")]
+            per_seed = 100 * seeds["mce"][:, a]
+            cells.append(f"{_pct(float(per_seed.min()), False)} - {_pct(float(per_seed.max()), False)}")
+            lines.append(f"| {n} | " + " | ".join(cells) + " |")
+        lines += ["", f"mIoU (%) of the {rig} probes under each condition and severity:", ""]
+        lines += ["| backbone | " + " | ".join(rob.columns) + " |", "|---|" + "---:|" * len(rob.columns)]
+        for n in rob.backbones:
+            iv = rob.intervals(n)["miou"]
+            cells = [_percent_cell(v, lohi) for v, lohi in zip(rob.miou[n][a], iv[a], strict=True)]
+            lines.append(f"| {n} | " + " | ".join(cells) + " |")
+        lines.append("")
+    return lines
 
 
 def _plain(value: Any) -> Any:

@@ -1,6 +1,6 @@
 """The outcome of a study (:class:`StudyResult`): what :mod:`tolid.study.study` computes and
-:mod:`tolid.study.report` writes. It depends only on the bootstrap and the sensor distance, so the report
-never imports the study that runs it."""
+:mod:`tolid.study.report` writes. It depends only on the bootstrap, the sensor distance and the robustness
+scores, so the report never imports the study that runs it."""
 
 from __future__ import annotations
 
@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from .bootstrap import SceneBootstrap
+from .robustness import Robustness
 from .sensor_distance import RigDistances
 
 __all__ = ["StudyResult"]
@@ -19,8 +20,9 @@ __all__ = ["StudyResult"]
 @dataclass
 class StudyResult:
     """Matrices ``miou[backbone][train rig][val rig]`` in [0, 1] (mean over pretraining and probe seeds;
-    ``runs`` holds the per-probe-seed values), the scene-level bootstrap, the rigs' sensor distances,
-    timings and paths."""
+    ``runs`` holds the per-probe-seed values), the scene-level bootstrap, the rigs' sensor distances, the
+    robustness scores under adverse conditions (None: the study has no ``--condition``), timings and
+    paths."""
 
     out: Path
     rigs: list[str]
@@ -31,6 +33,7 @@ class StudyResult:
     info: dict[str, Any] = field(default_factory=dict)
     boot: SceneBootstrap | None = None
     distances: RigDistances | None = None
+    robustness: Robustness | None = None
 
     def matrix(self, backbone: str) -> np.ndarray:
         """``(A, B)`` mean mIoU over the probe seeds."""

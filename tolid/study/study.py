@@ -15,7 +15,12 @@
    :mod:`tolid.study.bootstrap`, gives a 95 % interval for every cell and every difference.
 5. **Sensor distance** — the rigs' LiDARs compared on the same val scenes
    (:mod:`tolid.study.sensor_distance`), and each cell's transfer drop plotted against it.
-6. **Report** — ``STUDY/report.md`` (matrices with intervals, differences, the verdict),
+6. **Robustness** (with ``--condition``) — the val split is also captured under each adverse condition
+   and severity (``STUDY/corpora/val/<rig>-<condition>-<severity>``: the same scenes, trajectories and
+   clean random draws; train stays clean); every probe trained on rig A's clean train split is also
+   evaluated on rig A's conditioned val splits, and Robo3D's corruption error and resilience rate (CE, RR,
+   mCE, mRR) against the random-init backbone follow (:mod:`tolid.study.robustness`).
+7. **Report** — ``STUDY/report.md`` (matrices with intervals, differences, the verdict),
    ``STUDY/heatmap.png``, ``STUDY/transfer_vs_distance.png``, ``STUDY/results.json``.
 
 Everything is a function of the settings, so rerunning a finished study only rewrites the report.
@@ -49,6 +54,7 @@ from tolid_sim.errors import UserError, listing
 from .bootstrap import SceneBootstrap, bootstrap_study
 from .report import write_report
 from .results import StudyResult
+from .robustness import Robustness, robustness_study
 from .sensor_distance import RigDistances, rig_distances
 
 __all__ = [
@@ -63,6 +69,7 @@ __all__ = [
     "study_disk_bytes",
     "TEACHER_ROWS",
     "RANDOM_INIT",
+    "condition_levels",
 ]
 
 log = logging.getLogger("tolid.downstream")  # the logger `tolid.downstream.cli_common.setup_logging` shows
@@ -105,6 +112,8 @@ class StudySettings:
             baseline uses the same seeds for its initialisation); the bootstrap resamples them.
         bootstrap_draws: draws of the scene-level bootstrap.
         distance_frames: paired val frames per rig pair for the sensor distance (None: all).
+        conditions: adverse conditions the val split is also captured under, each ``NAME:SEVERITIES``
+            (``"fog:1,2,3"``, ``"snow:2"``; :mod:`tolid_sim.conditions`), for the robustness scores.
     """
 
     rigs: tuple[str, ...] = ("nuscenes", "semantickitti", "pandasetgt")
@@ -130,6 +139,7 @@ class StudySettings:
     pretrain_seeds: int = 1
     bootstrap_draws: int = 2000
     distance_frames: int | None = 16
+    conditions: tuple[str, ...] = ()
 
     def teacher_rows(self) -> tuple[str, ...]:
         """The teachers of the pretrained rows, ``dinov2`` last when its checkpoint is given."""
@@ -238,26 +248,73 @@ def _scaled_rigs(s: StudySettings, out: Path) -> StudySettings:
     return replace(s, rigs=tuple(paths))
 
 
-def _generate_split(s: StudySettings, out: Path, seed: int, scenes: int) -> dict[str, Any]:
+Conditions = tuple[tuple[Any, ...], ...]
+"""The captures of a split, each a tuple of :class:`tolid_sim.conditions.ConditionRef` (``()``: clean)."""
+CLEAN_ONLY: Conditions = ((),)
+
+
+def condition_levels(s: StudySettings) -> list[Any]:
+    """The study's conditions (:class:`tolid_sim.conditions.ConditionRef`), grouped by condition in the
+    order first given, severities in the order given; one-line UserError naming ``--condition`` for a bad
+    entry or a severity given twice."""
+    from tolid_sim.conditions import ConditionRef, parse_condition_levels
+
+    levels: dict[str, list[int]] = {}
+    for text in s.conditions:
+        for ref in parse_condition_levels(text, "--condition"):
+            if ref.severity in levels.get(ref.name, []):
+                raise UserError(
+                    f"--condition {text!r}: {ref} is already given by another --condition; list each "
+                    "severity once"
+                )
+            levels.setdefault(ref.name, []).append(ref.severity)
+    return [ConditionRef(name, sev) for name, sevs in levels.items() for sev in sevs]
+
+
+def _check_conditions_apply(s: StudySettings, refs: list[Any]) -> None:
+    """One-line UserError naming ``--condition`` when a condition cannot apply to one of the rigs."""
+    from tolid_sim.spec import load_rig
+
+    for r in s.rigs:
+        rig = load_rig(r)
+        for ref in refs:
+            try:
+                rig.with_conditions([ref])
+            except UserError as err:
+                raise UserError(f"--condition {ref} on rig {rig.name}: {err}") from None
+
+
+def _conditioned_names(rigs: list[str], refs: list[Any]) -> dict[str, list[str]]:
+    """``{rig: ["<rig>-<condition>-<severity>", ...]}``: the folders of each rig's conditioned val corpora
+    (:meth:`tolid_sim.spec.RigSpec.with_conditions` names them so), in the order of ``refs``."""
+    return {r: [f"{r}-{ref.slug}" for ref in refs] for r in rigs}
+
+
+def _generate_split(
+    s: StudySettings, out: Path, seed: int, scenes: int, conditions: Conditions = CLEAN_ONLY
+) -> dict[str, Any]:
     from tolid_sim.generate import generate, make_job
 
+    extra = {} if conditions == CLEAN_ONLY else {"conditions": conditions}
     job = make_job(
-        list(s.rigs), s.scene, scenes, s.frames, seed, "nuscenes", keyframe_every=1, frame_rate=s.frame_rate
-    )
+        list(s.rigs), s.scene, scenes, s.frames, seed, "nuscenes", keyframe_every=1, frame_rate=s.frame_rate,
+        **extra,
+    )  # fmt: skip
     done = all(_complete(out / r.name) for r in job.rig_specs())
     if done:
         return {"skipped": True}
     return generate(job, out, workers=s.workers, progress=sys.stderr.isatty())
 
 
-def _verify_corpora(roots: dict[str, Path], rigs: list[str]) -> dict[str, dict]:
-    """``tolid-sim verify`` of every generated corpus (integrity, then projection consistency over all
-    cameras), logged; a corpus that fails stops the study before any training."""
+def _verify_corpora(roots: dict[str, tuple[Path, list[str]]]) -> dict[str, dict]:
+    """``tolid-sim verify`` of every generated corpus (``{split: (folder, corpus names)}``; integrity, then
+    projection consistency over all cameras), logged; a corpus that fails stops the study before any
+    training."""
     from tolid_sim.verify import verify_corpus
 
     out = {}
-    for split, root in roots.items():
-        for rig in rigs:
+    for split, (root, names) in roots.items():
+        for rig in names:
             report = verify_corpus(root / rig)
             log.info("%s", report.text())
             if not report.ok:
@@ -314,16 +371,23 @@ def _probe_matrix(
     n_scenes: int,
     cfg: DownstreamConfig,
     seeds: int = 1,
-) -> np.ndarray:
+    conditioned: dict[str, list[tuple[LabelledCorpus, np.ndarray]]] | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
     """``(K, A, B, S, C, C)`` confusion matrices per probe seed (``cfg.seed + k``), train rig, val rig and
-    val scene (``val_scene_index[b]``: the scene row of each val sample); frozen features are extracted
-    once (without augmentation) and shared by the seeds."""
+    val scene (``val_scene_index[b]``: the scene row of each val sample), and ``(K, A, L, S, C, C)`` of the
+    probe of rig a on each of the ``L`` conditioned val corpora of rig a (``conditioned[a]``: corpus and
+    scene rows; ``L = 0`` without conditions); frozen features are extracted once (without augmentation)
+    and shared by the seeds."""
     dev = cfg.torch_device()
     deploy = deployment(backbone, device=dev)
     val_cache = {b: extract_features(deploy, corpus) for b, corpus in vals.items()}
     rigs = list(trains)
+    conditioned = conditioned or {a: [] for a in rigs}
+    cond_cache = {a: [(extract_features(deploy, c), rows) for c, rows in conditioned[a]] for a in rigs}
     C = next(iter(trains.values())).num_classes
     out = np.zeros((seeds, len(rigs), len(vals), n_scenes, C, C), dtype=np.int64)
+    levels = len(conditioned[rigs[0]])
+    cond_out = np.zeros((seeds, len(rigs), levels, n_scenes, C, C), dtype=np.int64)
     for i, (a, train) in enumerate(trains.items()):
         train_cache = None if cfg.augment else extract_features(deploy, train)
         for k in range(seeds):
@@ -337,11 +401,17 @@ def _probe_matrix(
                 np.add.at(out[k, i, j], val_scene_index[b], per_sample)
                 if per_sample.sum() == 0:
                     raise UserError(f"{vals[b].label}: the evaluation split has no labelled point")
+            for m, (cache, rows) in enumerate(cond_cache[a]):
+                np.add.at(cond_out[k, i, m], rows, confusion_per_sample(head, cache, C))
         means = ", ".join(
             f"{b} {100 * miou_of(out[:, i, j].sum(axis=1)).mean():.1f}" for j, b in enumerate(vals)
         )
         log.info("probe %s [%s]: %s", a, backbone.source, means)
-    return out
+        if levels:
+            cond_means = ", ".join(f"{c.label} {100 * miou_of(cond_out[:, i, m].sum(axis=1)).mean():.1f}"
+                                   for m, (c, _) in enumerate(conditioned[a]))  # fmt: skip
+            log.info("probe %s [%s] under conditions: %s", a, backbone.source, cond_means)
+    return out, cond_out
 
 
 def _val_scenes(vals: dict[str, LabelledCorpus]) -> tuple[list[str], dict[str, np.ndarray]]:
@@ -355,9 +425,21 @@ def _val_scenes(vals: dict[str, LabelledCorpus]) -> tuple[list[str], dict[str, n
     return names, {r: np.array([row[n] for n in v], dtype=np.int64) for r, v in per_rig.items()}
 
 
-CorpusMaker = Callable[[StudySettings, Path, int, int], dict[str, Any]]
-"""``(settings, split folder, seed, scenes) -> summary``: writes ``<split folder>/<rig name>`` for every rig
-(nuScenes layout, labelled, with camera images); the default is the simulator (:mod:`tolid_sim.generate`)."""
+def _scene_rows(corpus: LabelledCorpus, scenes: list[str]) -> np.ndarray:
+    """The scene row (in the clean val split's ``scenes``) of each sample of a conditioned val corpus;
+    UserError when it did not capture exactly the clean split's scenes."""
+    own = corpus.scenes()
+    if sorted(set(own)) != scenes:
+        raise UserError(f"val corpus {corpus.label}: its scenes differ from the clean val split's scenes")
+    row = {n: i for i, n in enumerate(scenes)}
+    return np.array([row[n] for n in own], dtype=np.int64)
+
+
+CorpusMaker = Callable[[StudySettings, Path, int, int, Conditions], dict[str, Any]]
+"""``(settings, split folder, seed, scenes, conditions) -> summary``: writes ``<split folder>/<rig name>``
+for every rig and capture of ``conditions`` (``()``: clean, ``<rig name>``; ``(fog:1,)``:
+``<rig name>-fog-1``, the same scenes under the condition), nuScenes layout, labelled, with camera images;
+the default is the simulator (:mod:`tolid_sim.generate`)."""
 
 
 def check_study_folder(out: Path) -> None:
@@ -384,6 +466,7 @@ def _check_settings(s: StudySettings) -> None:
         raise UserError("a study needs at least one train scene, one val scene and one frame")
     if s.pretrain_seeds < 1 or s.probe_seeds < 1:
         raise UserError("--pretrain-seeds and probe seeds must be at least 1")
+    condition_levels(s)
     if not 0 <= s.seed <= MAX_SEED - VAL_SEED_OFFSET - max(s.pretrain_seeds, s.probe_seeds):
         raise UserError(
             f"--seed {s.seed}: expected a whole number in [0, {MAX_SEED - VAL_SEED_OFFSET - 100}]"
@@ -438,6 +521,9 @@ def run_study(
     check_study_folder(out)
     _check_settings(s)
     rigs = rig_names(s.rigs)
+    refs = condition_levels(s)
+    _check_conditions_apply(s, refs)
+    cond_names = _conditioned_names(rigs, refs)
     mixes = list(s.mixes) or [tuple(rigs)]
     for mix in mixes:
         parse_mix("+".join(mix), rigs)
@@ -454,15 +540,17 @@ def run_study(
              s.val_scenes, s.frames, ", ".join(rigs))  # fmt: skip
     make = make_corpora or _generate_split
     gen_s = _scaled_rigs(s, out) if make_corpora is None else s
+    val_captures = CLEAN_ONLY + tuple((ref,) for ref in refs)
     gen = {
-        "train": make(gen_s, train_root, s.seed, s.train_scenes),
-        "val": make(gen_s, val_root, s.seed + VAL_SEED_OFFSET, s.val_scenes),
+        "train": make(gen_s, train_root, s.seed, s.train_scenes, CLEAN_ONLY),
+        "val": make(gen_s, val_root, s.seed + VAL_SEED_OFFSET, s.val_scenes, val_captures),
     }
     seconds["generate"] = time.perf_counter() - tic
     verified: dict[str, dict] = {}
     if make_corpora is None:
         tic = time.perf_counter()
-        verified = _verify_corpora({"train": train_root, "val": val_root}, rigs)
+        val_names = rigs + [n for r in rigs for n in cond_names[r]]
+        verified = _verify_corpora({"train": (train_root, rigs), "val": (val_root, val_names)})
         seconds["verify"] = time.perf_counter() - tic
     tic = time.perf_counter()
     backbones = _backbones(s, rigs, mixes, train_root, out)
@@ -480,25 +568,58 @@ def run_study(
     trains = {r: corpus(train_root, r, "train") for r in rigs}
     vals = {r: corpus(val_root, r, "val") for r in rigs}
     scenes, scene_index = _val_scenes(vals)
-    scene_cms = {
-        name: np.stack([
-            _probe_matrix(b, trains, vals, scene_index, len(scenes), probe_cfg, s.probe_seeds) for b in group
-        ])
+    conditioned = {}
+    for r in rigs:
+        conditioned[r] = []
+        for name in cond_names[r]:
+            c = corpus(val_root, name, "val")
+            conditioned[r].append((c, _scene_rows(c, scenes)))
+    probed = {
+        name: [_probe_matrix(b, trains, vals, scene_index, len(scenes), probe_cfg, s.probe_seeds, conditioned)
+               for b in group]
         for name, group in backbones.items()
     }  # fmt: skip
+    scene_cms = {name: np.stack([p[0] for p in ps]) for name, ps in probed.items()}
     seconds["probe"] = time.perf_counter() - tic
     tic = time.perf_counter()
     boot = bootstrap_study(scene_cms, scenes, s.bootstrap_draws, s.seed)
     distances = None
     if len(rigs) > 1:
         distances = rig_distances({r: val_root / r for r in rigs}, max_frames=s.distance_frames)
+    robust = None
+    if refs:
+        robust = _robustness(scene_cms, {n: np.stack([p[1] for p in ps]) for n, ps in probed.items()}, refs,
+                             rigs, s)  # fmt: skip
     seconds["analysis"] = time.perf_counter() - tic
     result = _result(s, out, rigs, backbones, scene_cms, boot, distances, seconds)
+    result.robustness = robust
     result.info.update(command=command, generate=gen, verify=verified, probe_config=probe_cfg.to_dict(),
                        train_samples={r: len(c) for r, c in trains.items()},
                        val_samples={r: len(c) for r, c in vals.items()})  # fmt: skip
+    if refs:
+        result.info["condition_val_samples"] = {
+            n: len(c) for r in rigs for n, (c, _) in zip(cond_names[r], conditioned[r], strict=True)
+        }
     write_report(result)
     return result
+
+
+def _robustness(
+    scene_cms: dict[str, np.ndarray],
+    cond_cms: dict[str, np.ndarray],
+    refs: list[Any],
+    rigs: list[str],
+    s: StudySettings,
+) -> Robustness:
+    """Robo3D's scores of every backbone against random-init from the in-domain clean confusion matrices
+    (the diagonal of ``scene_cms``) and the conditioned ones ``(P, K, A, L, S, C, C)``."""
+    eye = np.arange(len(rigs))
+    clean = {n: cms[:, :, eye, eye] for n, cms in scene_cms.items()}  # (P, K, A, S, C, C)
+    levels: dict[str, list[int]] = {}
+    for ref in refs:
+        levels.setdefault(ref.name, []).append(ref.severity)
+    return robustness_study(clean, cond_cms, [ref.slug for ref in refs], levels, rigs, RANDOM_INIT,
+                            s.bootstrap_draws, s.seed)  # fmt: skip
 
 
 def _backbones(
@@ -569,7 +690,8 @@ BYTES_PER_PIXEL = 4
 
 
 def study_disk_bytes(s: StudySettings) -> int:
-    """Upper estimate of the bytes a study's corpora take (every frame a keyframe), plus 200 MB of runs."""
+    """Upper estimate of the bytes a study's corpora take (every frame a keyframe; the val split once per
+    condition too), plus 200 MB of runs."""
     from tolid_sim.spec import load_rig
 
     scale = s.camera_scale or 1.0
@@ -578,7 +700,8 @@ def study_disk_bytes(s: StudySettings) -> int:
         rig = load_rig(r)
         per_frame += BYTES_PER_RAY * sum(lidar.rays_per_sweep for lidar in rig.lidars)
         per_frame += int(BYTES_PER_PIXEL * scale**2 * sum(c.size[0] * c.size[1] for c in rig.cameras))
-    return per_frame * s.frames * (s.train_scenes + s.val_scenes) + 200 * 2**20
+    val_captures = 1 + len(condition_levels(s))  # the val split once clean and once per condition
+    return per_frame * s.frames * (s.train_scenes + val_captures * s.val_scenes) + 200 * 2**20
 
 
 def check_disk_space(s: StudySettings, out: Path) -> None:
