@@ -7,11 +7,13 @@ count.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
 from .jit import njit
 from .realism import NOISE_CONSTANT, RealismModel, intensity_and_keep_one, range_noise_factor, received_power
+from .weather import AIR_REFRACTIVE_INDEX, fresnel_reflectance
 
 _TOL = 1e-6  # rad, slack of the angular culling tests
 
@@ -36,6 +38,10 @@ RETURN_STRONGEST, RETURN_LAST, RETURN_DUAL = 0, 1, 2
 SURFACE_OPAQUE, SURFACE_TRANSMISSIVE, SURFACE_BEHIND = 0, 1, 2
 """Per-point ``surface`` code: an opaque surface first on the beam, a transmissive surface (glass,
 foliage), or an opaque surface seen through a transmissive one."""
+SURFACE_AIRBORNE, SURFACE_GHOST = 3, 4
+"""Per-point ``surface`` code of the adverse conditions (:mod:`.weather`): an echo of no surface (fog's
+backscatter, a snowflake; class ``weather``), or a mirror ghost (an object seen in a wet road, reported
+along the original beam; class ``noise``)."""
 MAX_ECHO_CANDIDATES = 64
 """At most this many sub-ray echoes per beam (2 per sub-ray); ``MAX_SUBRAYS`` stays below half of it."""
 
@@ -234,6 +240,165 @@ def _priority(mode_last: bool, n_echo: int, ed: np.ndarray, ep: np.ndarray, out:
             j -= 1
 
 
+class ConditionInputs(NamedTuple):
+    """The adverse conditions of a chunk of B beams (C · J) as :func:`sweep_returns_conditions` takes them
+    (:mod:`.weather` for the physics; every array empty when its condition is off, :data:`NO_CONDITIONS`).
+
+    Attributes:
+        beam_dead: (B,) bool, dead lasers (``beam_missing``): they return nothing; or (0,).
+        fog_alpha: α, the fog's extinction (1/m): every other echo's power times exp(−2α·d).
+        fog_step: range step (m) of the fog table; ``fog_r_peak``/``fog_p_peak`` (T,) float64 its soft-target
+            echo (range, power) for a hard hit at R0 = i·step (:func:`.weather.fog_table`); (0,): no fog.
+        flake_r, flake_w, flake_t: (B, K) float32 flakes along each beam, nearest first (range m, echo
+            weight, transmission past them; :func:`.weather.draw_flakes`); (0, 0): no snow.
+        geom_wet: (G + 2,) float64 covered share f of each geom (``wet_ground``); (0,): dry.
+        water_index: refractive index of the water film.
+        dist_m, geom_m, cos_m: per ray (B · S), the mirrored ray's total path d1 + d2 (inf: none), the
+            geom it meets and |cos| of its incidence there (:class:`.rays.SweepHits` ``dist_mirror``,
+            ``geom_mirror``, ``cos_mirror``); (0,): no mirror casts.
+        airborne_geom: the pseudo geom of fog echoes (reflectivity 1, class ``weather``).
+        snow_geom: the pseudo geom of snowflakes (reflectivity :data:`.weather.SNOW_REFLECTIVITY`).
+    """
+
+    beam_dead: np.ndarray
+    fog_alpha: float
+    fog_step: float
+    fog_r_peak: np.ndarray
+    fog_p_peak: np.ndarray
+    flake_r: np.ndarray
+    flake_w: np.ndarray
+    flake_t: np.ndarray
+    geom_wet: np.ndarray
+    water_index: float
+    dist_m: np.ndarray
+    geom_m: np.ndarray
+    cos_m: np.ndarray
+    airborne_geom: int
+    snow_geom: int
+
+
+def no_conditions() -> ConditionInputs:
+    """Every condition off (empty arrays of the types :func:`sweep_returns_conditions` compiles for)."""
+    f64, f32 = np.empty(0, np.float64), np.empty((0, 0), np.float32)
+    return ConditionInputs(
+        np.empty(0, np.bool_), 0.0, 1.0, f64, f64, f32, f32, f32, f64, 1.0, f64, np.empty(0, np.int32),
+        np.empty(0, np.float32), -1, -1,
+    )  # fmt: skip
+
+
+NO_CONDITIONS = no_conditions()
+
+
+@njit
+def _beam_conditioned(
+    b: int, S: int, geom: np.ndarray, use_fog: bool, use_snow: bool, geom_wet: np.ndarray
+) -> bool:
+    """Whether a condition changes beam ``b``'s echoes: always in fog or snow, on a wet geom when wet."""
+    if use_fog or use_snow:
+        return True
+    if geom_wet.shape[0] == 0:
+        return False
+    for s in range(S):
+        g = geom[b * S + s]
+        if g >= 0 and geom_wet[g] > 0.0:
+            return True
+    return False
+
+
+@njit
+def _condition_candidates(
+    b: int,
+    S: int,
+    n: int,
+    cd: np.ndarray,
+    cw: np.ndarray,
+    cg: np.ndarray,
+    cc: np.ndarray,
+    cs: np.ndarray,
+    dist: np.ndarray,
+    ego_dist: np.ndarray,
+    geom: np.ndarray,
+    normal: np.ndarray,
+    dirs_world: np.ndarray,
+    range_max: float,
+    realism: RealismModel,
+    cond: ConditionInputs,
+) -> int:
+    """Apply the conditions to beam ``b``'s ``n`` distance-sorted candidates (:func:`_beam_candidates`)
+    and add theirs; returns the new count, sorted by distance again (:mod:`.weather` for the physics).
+
+    In order: a wet geom's echo keeps (1 − f) + f·(1 − R(θ))² of its power and each sub-ray on it adds a
+    mirror ghost of share (f·R(θ))²/S at its mirrored path's length; a candidate behind flakes keeps the
+    share they pass, and the flakes nearer than the beam's nearest candidate R0 (else ``range_max``) are
+    candidates; every echo so far is attenuated by exp(−2α·d); the fog's soft-target echo for R0 is
+    added (its power already holds the extinction)."""
+    r0 = cd[0] if n > 0 else range_max
+    wet = cond.geom_wet
+    if wet.shape[0] > 0:
+        for i in range(n):
+            g = cg[i]
+            if g >= 0 and wet[g] > 0.0:
+                f = wet[g]
+                rf = fresnel_reflectance(cc[i], AIR_REFRACTIVE_INDEX, cond.water_index)
+                cw[i] *= (1.0 - f) + f * (1.0 - rf) * (1.0 - rf)
+        if cond.dist_m.shape[0] > 0:
+            for s in range(S):
+                w = b * S + s
+                g = geom[w]
+                if g < 0 or not wet[g] > 0.0 or ego_dist[w] <= dist[w]:
+                    continue
+                gm, dm = cond.geom_m[w], float(cond.dist_m[w])
+                if gm < 0 or not dm < np.inf:
+                    continue
+                f = wet[g]
+                c_road = _cos_incidence(normal, dirs_world, w)
+                rf = fresnel_reflectance(c_road, AIR_REFRACTIVE_INDEX, cond.water_index)
+                cd[n], cw[n], cg[n] = dm, (f * rf) * (f * rf) / S, gm
+                cc[n], cs[n] = float(cond.cos_m[w]), SURFACE_GHOST
+                n += 1
+    if cond.flake_r.shape[0] > 0:
+        K = cond.flake_r.shape[1]
+        for i in range(n):
+            k = 0
+            while k < K and cond.flake_r[b, k] < min(cd[i], r0):
+                k += 1
+            if k > 0:
+                cw[i] *= cond.flake_t[b, k - 1]
+        for k in range(K):
+            r = float(cond.flake_r[b, k])
+            if not r < r0:
+                break
+            cd[n], cw[n], cg[n], cc[n], cs[n] = r, cond.flake_w[b, k], cond.snow_geom, 1.0, SURFACE_AIRBORNE
+            n += 1
+    if cond.fog_r_peak.shape[0] > 0:
+        two_alpha = 2.0 * cond.fog_alpha
+        for i in range(n):
+            cw[i] *= math.exp(-two_alpha * cd[i])
+        t = min(int(r0 / cond.fog_step + 0.5), cond.fog_r_peak.shape[0] - 1)
+        rp, pp = float(cond.fog_r_peak[t]), float(cond.fog_p_peak[t])
+        if rp > 0.0 and pp > 0.0:
+            # as weight of a white Lambertian target at normal incidence at rp: received_power gives pp
+            clear = float(math.exp(np.float32(-2.0 * realism.attenuation * rp)))
+            cd[n], cw[n], cg[n], cc[n], cs[n] = (
+                rp,
+                pp * rp * rp / clear,
+                cond.airborne_geom,
+                1.0,
+                SURFACE_AIRBORNE,
+            )
+            n += 1
+    for i in range(1, n):  # insertion sort by distance
+        j = i
+        while j > 0 and cd[j - 1] > cd[j]:
+            cd[j - 1], cd[j] = cd[j], cd[j - 1]
+            cw[j - 1], cw[j] = cw[j], cw[j - 1]
+            cg[j - 1], cg[j] = cg[j], cg[j - 1]
+            cc[j - 1], cc[j] = cc[j], cc[j - 1]
+            cs[j - 1], cs[j] = cs[j], cs[j - 1]
+            j -= 1
+    return n
+
+
 def new_scratch(n_beams: int) -> dict[str, np.ndarray]:
     """Scratch arrays of :func:`sweep_returns` for up to ``n_beams`` beams (keyword arguments)."""
     return {
@@ -246,7 +411,7 @@ def new_scratch(n_beams: int) -> dict[str, np.ndarray]:
 
 
 @njit
-def sweep_returns(
+def _sweep_returns_core(
     dist: np.ndarray,
     ego_dist: np.ndarray,
     geom: np.ndarray,
@@ -287,6 +452,7 @@ def sweep_returns(
     slot_s: np.ndarray,
     slot_primary: np.ndarray,
     drop_buf: np.ndarray,
+    cond: ConditionInputs,
 ):  # type: ignore[no-untyped-def]
     """The returns of a chunk of C columns × J beams × S sub-rays (see ``sweep._returns``).
 
@@ -330,16 +496,23 @@ def sweep_returns(
     slot_r, slot_i, slot_c = slot_f[0], slot_f[1], slot_f[2]  # range, intensity, |cos| per point slot
     drop_r, drop_c = drop_buf[0], drop_buf[1]  # true range and |cos| of the beams lost to the drop
     n_lost = 0
-    cd = np.empty(MAX_ECHO_CANDIDATES, np.float64)
-    cw = np.empty(MAX_ECHO_CANDIDATES, np.float64)
-    cc = np.empty(MAX_ECHO_CANDIDATES, np.float64)
-    cg = np.empty(MAX_ECHO_CANDIDATES, np.int32)
-    cs = np.empty(MAX_ECHO_CANDIDATES, np.uint8)
-    ed = np.empty(MAX_ECHO_CANDIDATES, np.float64)
-    ep = np.empty(MAX_ECHO_CANDIDATES, np.float64)
-    ew = np.empty(MAX_ECHO_CANDIDATES, np.float64)
-    er = np.empty(MAX_ECHO_CANDIDATES, np.int64)
-    order = np.empty(MAX_ECHO_CANDIDATES, np.int64)
+    # candidates: 2 per sub-ray, a mirror ghost per sub-ray, the flakes and the fog's echo
+    has_dead = cond.beam_dead.shape[0] > 0
+    use_fog = cond.fog_r_peak.shape[0] > 0
+    use_snow = cond.flake_r.shape[0] > 0
+    use_wet = cond.geom_wet.shape[0] > 0
+    conditioned = use_fog or use_snow or use_wet
+    cap = MAX_ECHO_CANDIDATES + MAX_ECHO_CANDIDATES // 2 + cond.flake_r.shape[1] + 1
+    cd = np.empty(cap, np.float64)
+    cw = np.empty(cap, np.float64)
+    cc = np.empty(cap, np.float64)
+    cg = np.empty(cap, np.int32)
+    cs = np.empty(cap, np.uint8)
+    ed = np.empty(cap, np.float64)
+    ep = np.empty(cap, np.float64)
+    ew = np.empty(cap, np.float64)
+    er = np.empty(cap, np.int64)
+    order = np.empty(cap, np.int64)
     n_hits = n_ego = n_out = n_drop = n_second = n_origin = n_final = 0
     use_noise, use_drop = noise.shape[0] > 0, drop_uniforms.shape[0] > 0
     ego_label = ego_geom if ego_geom >= 0 else -2
@@ -349,7 +522,10 @@ def sweep_returns(
         slot_g[b, 0] = slot_g[b, 1] = -1
         slot_s[b, 0] = slot_s[b, 1] = 0
         slot_primary[b] = 0  # which slot holds the strongest (reported first) echo
-        if S == 1 and not (has_behind and geom[b] >= 0 and geom_transmission[geom[b]] > 0.0):
+        active = conditioned and _beam_conditioned(b, S, geom, use_fog, use_snow, cond.geom_wet)
+        if has_dead and cond.beam_dead[b]:
+            pass  # a dead laser fires nothing: no echo, as a beam into empty sky
+        elif S == 1 and not active and not (has_behind and geom[b] >= 0 and geom_transmission[geom[b]] > 0.0):
             # one sub-ray on an opaque surface (or the ego, or nothing): the echo is the hit itself, as
             # the general path below would find it (inline: a call per beam costs as much as the work)
             d, e = float(dist[b]), float(ego_dist[b])
@@ -391,6 +567,11 @@ def sweep_returns(
                 n_ego += 1
             elif n > 0:
                 n_hits += 1
+            if active and not (ego_first and ego_geom < 0):
+                n = _condition_candidates(
+                    b, S, n, cd, cw, cg, cc, cs, dist, ego_dist, geom, normal, dirs_world, range_max, realism,
+                    cond,
+                )  # fmt: skip
             if n > 0 and not (ego_first and ego_geom < 0):
                 if ego_geom < 0:  # ego candidates behind a surface carry no labels: leave them out
                     k = 0
@@ -476,6 +657,16 @@ def sweep_returns(
     )  # fmt: skip
     counts = (n_hits, n_ego, n_out, n_drop, n_second, n_origin)
     return out + (drop_r[:n_lost].copy(), drop_c[:n_lost].copy(), counts)
+
+
+def sweep_returns(*args, **kwargs):  # type: ignore[no-untyped-def]
+    """:func:`sweep_returns_conditions` with every condition off (its arguments but ``cond``): the clean
+    sweep."""
+    return _sweep_returns_core(*args, **kwargs, cond=NO_CONDITIONS)
+
+
+sweep_returns_conditions = _sweep_returns_core
+"""The returns of a chunk under adverse conditions ``cond`` (:class:`ConditionInputs`, last argument)."""
 
 
 @njit

@@ -30,6 +30,7 @@ sweep first, so the result is identical for any thread count.
 from __future__ import annotations
 
 import dataclasses
+import inspect
 import threading
 import warnings
 from concurrent.futures import ThreadPoolExecutor
@@ -39,14 +40,17 @@ import mujoco
 import numpy as np
 
 from .. import geometry
+from ..classes import SIM_INDEX
+from ..conditions.registry import ConditionSet
+from ..errors import UserError
 from ..scene.core import EGO_GEOMS, CompiledScene
 from ..spec import LidarSpec
-from . import kernels, realism
+from . import kernels, realism, weather
 from .backends import cached_backend
 from .errors import LidarError
 from .pattern import BeamPattern, pattern_of
 from .poses import poser_of
-from .rays import BLOCK, RayCaster, SweepRays
+from .rays import BLOCK, RayCaster, SweepHits, SweepRays
 
 
 @dataclass(frozen=True)
@@ -247,6 +251,9 @@ def simulate_sweep(
     *,
     slices: int | None = None,
     threads: int | None = None,
+    conditions: ConditionSet | None = None,
+    condition_rng: np.random.Generator | None = None,
+    dead_channels: np.ndarray | None = None,
 ) -> LidarSweep:
     """Simulate the sweep of ``lidar`` ending at ``t_end`` on ``compiled`` (see the module docstring).
 
@@ -256,6 +263,12 @@ def simulate_sweep(
     or default backend. ``data`` is read by no backend and left as it is (backends pose their own
     ``MjData`` or geometry from the scene's trajectories); do not rely on its pose afterwards. Raises
     :class:`LidarError` for an empty pattern; warns (and returns an empty sweep) when no ray returns.
+
+    Adverse conditions (module docstring): ``conditions`` (a :class:`~tolid_sim.conditions.ConditionSet`;
+    its LiDAR ones act here: fog, snow, wet_ground, motion_blur), ``dead_channels`` (channel indices whose
+    lasers return nothing: ``beam_missing``, drawn by the caller) and ``condition_rng``, the generator of
+    every random draw of a condition (motion-blur offsets, then flakes), so ``rng``'s draws are those of
+    the clean sweep. With neither, the sweep is the clean one, byte for byte.
     """
     spec = _spec_of(lidar)
     pattern = spec.pattern
@@ -267,14 +280,24 @@ def simulate_sweep(
     T_el = spec.T_ego_from_lidar if T_ego_from_lidar is None else np.asarray(T_ego_from_lidar, float)
     t_end = float(t_end)
     rays, T_end = _sweep_rays(compiled, lidar, spec, t_end, T_el, slices)
+    T_columns = rays.T_world_from_sensor  # the poses the points are reported with
     ctx = _context(compiled, lidar, spec, T_end, rng)
+    if conditions or dead_channels is not None:
+        cond = _sweep_conditions(compiled, lidar, pattern, caster, conditions, condition_rng, dead_channels)
+        if cond.vibration is not None:  # cast from the shaken sensor, report with the nominal poses
+            T_cast = T_columns.copy()
+            T_cast[:, :3, 3] += np.einsum("kij,kj->ki", T_columns[:, :3, :3], cond.vibration)
+            rays = dataclasses.replace(rays, T_world_from_sensor=T_cast)
+        ctx = dataclasses.replace(ctx, cond=cond, T_report=T_columns)
     arrays, counts = _joined(_cast_parts(ctx, caster, rays))
+    if ctx.cond is not None:
+        _label_condition_points(arrays)
     sweep = LidarSweep(
         **arrays,
         t_start=t_end - pattern.period,
         t_end=t_end,
         T_world_from_lidar_end=T_end,
-        T_world_from_lidar_columns=rays.T_world_from_sensor,
+        T_world_from_lidar_columns=T_columns,
         motion_compensated=(not lidar.rolling) or lidar.motion_compensate,
         n_rays=pattern.n_columns * pattern.n_channels,
         **counts,
@@ -324,13 +347,19 @@ class _Context:
     drop_uniforms: np.ndarray  # (C·J,) float32, or (0,): no drop
     noise2_uniforms: np.ndarray | None  # the same for the second echo of dual returns (None: single)
     drop2_uniforms: np.ndarray  # (C·J,) or (0,)
+    cond: _SweepConditions | None = None  # adverse conditions (None: the clean sweep)
+    T_report: np.ndarray | None = None  # (C, 4, 4) nominal column poses when the rays are cast from others
 
 
 def _returns(ctx: _Context, caster: RayCaster, rays: SweepRays) -> dict[str, np.ndarray | int]:
     """Cast the columns of ``rays`` and turn their hits into returns (the arrays of
     :class:`LidarSweep` for these columns, plus its counters), in one compiled pass."""
     lidar, pattern, compiled = ctx.lidar, ctx.pattern, ctx.compiled
-    hits = caster.cast_sweep(rays)
+    cond = ctx.cond
+    if cond is not None and cond.mirror is not None:
+        hits = caster.cast_sweep(rays, mirror=cond.mirror)  # type: ignore[call-arg]
+    else:
+        hits = caster.cast_sweep(rays)
     k0, k1 = rays.columns
     J, n_sub = pattern.n_channels, pattern.n_subrays
     centre = rays.dirs_sensor if n_sub == 1 else ctx.spec.centre_directions[k0:k1]
@@ -339,7 +368,14 @@ def _returns(ctx: _Context, caster: RayCaster, rays: SweepRays) -> dict[str, np.
     noise2 = realism.noise_of(ctx.noise2_uniforms, std, k0 * J, k1 * J)
     behind = hits.dist_behind is not None
     empty_f, empty_i = np.empty(0, np.float32), np.empty(0, np.int32)
-    out = kernels.sweep_returns(
+    labels = (compiled.geom_reflectivity, compiled.geom_class, compiled.geom_instance)
+    materials = (compiled.geom_retro, compiled.geom_transmission)
+    T_ws = rays.T_world_from_sensor if ctx.T_report is None else ctx.T_report[k0:k1]
+    kernel, extra = kernels.sweep_returns, {}
+    if cond is not None:
+        labels, materials = cond.labels, cond.materials
+        kernel, extra = kernels.sweep_returns_conditions, {"cond": cond.inputs(hits, k0 * J, k1 * J)}
+    out = kernel(
         np.ascontiguousarray(hits.dist).reshape(-1),
         np.ascontiguousarray(hits.ego_dist, dtype=np.float32).reshape(-1),
         np.ascontiguousarray(hits.geom, dtype=np.int32).reshape(-1),
@@ -351,11 +387,9 @@ def _returns(ctx: _Context, caster: RayCaster, rays: SweepRays) -> dict[str, np.
         ctx.drop_uniforms[k0 * J : k1 * J],
         float(lidar.range_m.min),
         float(lidar.range_m.max),
-        compiled.geom_reflectivity,
-        compiled.geom_class,
-        compiled.geom_instance,
+        *labels,
         ctx.realism,
-        np.ascontiguousarray(rays.T_world_from_sensor),
+        np.ascontiguousarray(T_ws),
         ctx.T_end_from_world,
         ctx.compensate,
         np.ascontiguousarray(centre, dtype=np.float32),
@@ -364,8 +398,7 @@ def _returns(ctx: _Context, caster: RayCaster, rays: SweepRays) -> dict[str, np.
         bool(lidar.rolling),
         float(pattern.period),
         _ego_geom(compiled) if lidar.ego_returns == "keep" else -1,
-        compiled.geom_retro,
-        compiled.geom_transmission,
+        *materials,
         np.ascontiguousarray(hits.dist_behind).reshape(-1) if behind else empty_f,
         np.ascontiguousarray(hits.geom_behind, dtype=np.int32).reshape(-1) if behind else empty_i,
         np.ascontiguousarray(hits.normal_behind, dtype=np.float32).reshape(-1, 3) if behind else _NO_NORMALS,
@@ -376,12 +409,164 @@ def _returns(ctx: _Context, caster: RayCaster, rays: SweepRays) -> dict[str, np.
         _ego_geom(compiled) if lidar.no_return_points == "origin" else -1,
         _NO_ORIGINS if ctx.spec.centre_origins is None else ctx.spec.centre_origins[k0:k1],
         **_scratch((k1 - k0) * J),
+        **extra,
     )
     *arrays, counts = out
     result: dict[str, np.ndarray | int] = dict(zip(_FIELDS, arrays, strict=True))
     result["column"] += np.uint32(k0)  # chunk-local to sweep columns
     result.update(zip(_COUNTERS, (int(c) for c in counts), strict=True))
     return result
+
+
+@dataclass(frozen=True)
+class _SweepConditions:
+    """The adverse conditions of one sweep as its chunks take them (:func:`_sweep_conditions`)."""
+
+    beam_dead: np.ndarray | None  # (C·J,) bool dead lasers, or None
+    fog_alpha: float
+    fog: weather.FogTable | None
+    flakes: tuple[np.ndarray, np.ndarray, np.ndarray] | None  # (C·J, K) float32 range, weight, transmission
+    geom_wet: np.ndarray | None  # (G + 2,) float64 covered share
+    water_index: float
+    mirror: np.ndarray | None  # (G,) bool: geoms that mirror the beam (the backends' mirror casts)
+    vibration: np.ndarray | None  # (C, 3) sensor-frame offsets of the cast poses (m), or None
+    labels: tuple[np.ndarray, np.ndarray, np.ndarray]  # geom reflectivity, class, instance, + 2 pseudo geoms
+    materials: tuple[np.ndarray, np.ndarray]  # geom retro gain, transmission, + 2 pseudo geoms
+    airborne_geom: int
+    snow_geom: int
+
+    def inputs(self, hits: SweepHits, b0: int, b1: int) -> kernels.ConditionInputs:
+        """The :class:`.kernels.ConditionInputs` of beams [b0, b1) (a chunk) with its ``hits``."""
+        none = kernels.NO_CONDITIONS
+        dead = none.beam_dead if self.beam_dead is None else self.beam_dead[b0:b1]
+        fr, fw, ft = (none.flake_r,) * 3 if self.flakes is None else (f[b0:b1] for f in self.flakes)
+        dist_m, geom_m, cos_m = none.dist_m, none.geom_m, none.cos_m
+        if self.mirror is not None:
+            dist_m = np.ascontiguousarray(hits.dist_mirror, dtype=np.float64).reshape(-1)
+            geom_m = np.ascontiguousarray(hits.geom_mirror, dtype=np.int32).reshape(-1)
+            cos_m = np.ascontiguousarray(hits.cos_mirror, dtype=np.float32).reshape(-1)
+        return kernels.ConditionInputs(
+            dead,
+            float(self.fog_alpha),
+            float(self.fog.step) if self.fog is not None else 1.0,
+            none.fog_r_peak if self.fog is None else self.fog.r_peak,
+            none.fog_p_peak if self.fog is None else self.fog.p_peak,
+            fr,
+            fw,
+            ft,
+            none.geom_wet if self.geom_wet is None else self.geom_wet,
+            float(self.water_index),
+            dist_m,
+            geom_m,
+            cos_m,
+            self.airborne_geom,
+            self.snow_geom,
+        )
+
+
+def _sweep_conditions(
+    compiled: CompiledScene,
+    lidar: LidarSpec,
+    pattern: BeamPattern,
+    caster: RayCaster,
+    conditions: ConditionSet | None,
+    condition_rng: np.random.Generator | None,
+    dead_channels: np.ndarray | None,
+) -> _SweepConditions:
+    """The :class:`_SweepConditions` of ``conditions`` and ``dead_channels`` for one sweep of ``pattern``;
+    draws from ``condition_rng`` the motion-blur offsets, then the flakes. :class:`UserError` for a bad
+    channel index, a missing generator, or wet ground on a backend without mirror casts."""
+    conds = conditions if conditions is not None else ConditionSet()
+    C, J = pattern.n_columns, pattern.n_channels
+    random = [n for n in ("motion_blur", "snow") if n in conds]
+    if random and condition_rng is None:
+        raise UserError(
+            f"condition_rng: condition {random[0]} draws random numbers; pass a numpy Generator "
+            "(its own, so the clean sweep's draws are unchanged)"
+        )
+    beam_dead = None
+    if dead_channels is not None:
+        dead = np.asarray(dead_channels)
+        if dead.ndim != 1 or (dead.size and not np.issubdtype(dead.dtype, np.integer)):
+            raise UserError("dead_channels: expected a 1-D array of channel indices (whole numbers)")
+        if dead.size and (dead.min() < 0 or dead.max() >= J):
+            raise UserError(
+                f"dead_channels: channel {int(dead.max() if dead.max() >= J else dead.min())} is outside "
+                f"0..{J - 1} of LiDAR {lidar.name!r}; give indices in spec order"
+            )
+        per_channel = np.zeros(J, np.bool_)
+        per_channel[dead] = True
+        beam_dead = np.tile(per_channel, C)  # beams in (column, channel) order
+    vibration = None
+    p = conds.get("motion_blur")
+    if p is not None:
+        from ..conditions.faults import vibration_offsets  # helper of the faults stage
+
+        vibration = np.asarray(vibration_offsets(C, p, condition_rng), dtype=np.float64).reshape(C, 3)
+    G = int(compiled.geom_reflectivity.shape[0])
+    airborne, snow_geom = G, G + 1
+    fog_alpha, fog = 0.0, None
+    p = conds.get("fog")
+    if p is not None:
+        fog = weather.fog_table(p, float(lidar.intensity.atmosphere_attenuation))
+        fog_alpha = float(p["extinction_per_m"])
+    flakes = None
+    p = conds.get("snow")
+    if p is not None:
+        div = lidar.divergence
+        theta = weather.footprint_divergence(
+            None if div is None else div.horizontal_mrad, None if div is None else div.vertical_mrad
+        )
+        assert condition_rng is not None
+        flakes = weather.draw_flakes(C * J, p, theta, condition_rng)
+    geom_wet = mirror = None
+    water_index = 1.33
+    p = conds.get("wet_ground")
+    if p is not None:
+        wet = weather.wet_geoms(compiled.geom_class, p)
+        water_index = float(p.get("refractive_index", 1.33))
+        geom_wet = np.concatenate([wet, np.zeros(2)])
+        mirror = wet > 0
+        if "mirror" not in inspect.signature(caster.cast_sweep).parameters:
+            raise UserError(
+                f"condition wet_ground: backend {caster.name!r} casts no mirrored rays "
+                "(cast_sweep(rays, mirror=...)); use a backend that does"
+            )
+    labels, materials = _pseudo_geoms(compiled)
+    return _SweepConditions(
+        beam_dead, fog_alpha, fog, flakes, geom_wet, water_index, mirror, vibration, labels, materials,
+        airborne, snow_geom,
+    )  # fmt: skip
+
+
+def _pseudo_geoms(
+    compiled: CompiledScene,
+) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
+    """The geom tables (reflectivity, class, instance), (retro, transmission) with two pseudo geoms
+    appended: G, a fog echo (reflectivity 1: its power is carried by its weight), G + 1, a snowflake
+    (:data:`.weather.SNOW_REFLECTIVITY`); both class ``weather``, instance 0, diffuse, opaque."""
+    weather_class = SIM_INDEX["weather"]
+
+    def ext(a: np.ndarray, *vals: float) -> np.ndarray:
+        return np.concatenate([a, np.asarray(vals, dtype=a.dtype)])
+
+    return (
+        ext(compiled.geom_reflectivity, 1.0, weather.SNOW_REFLECTIVITY),
+        ext(compiled.geom_class, weather_class, weather_class),
+        ext(compiled.geom_instance, 0, 0),
+    ), (ext(compiled.geom_retro, 0.0, 0.0), ext(compiled.geom_transmission, 0.0, 0.0))
+
+
+def _label_condition_points(arrays: dict[str, np.ndarray]) -> None:
+    """Labels of the points of no surface, in place: airborne echoes (fog, snow) class ``weather``, mirror
+    ghosts class ``noise``; both instance 0 and geom -1."""
+    surface = arrays["surface"]
+    for code, name in ((kernels.SURFACE_AIRBORNE, "weather"), (kernels.SURFACE_GHOST, "noise")):
+        sel = surface == code
+        if sel.any():
+            arrays["sim_class"][sel] = SIM_INDEX[name]
+            arrays["instance"][sel] = 0
+            arrays["geom"][sel] = -1
 
 
 _SCRATCH: dict[int, dict[str, np.ndarray]] = {}
