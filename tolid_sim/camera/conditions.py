@@ -52,7 +52,7 @@ the whole image formed during the exposure, flakes and fog included.
 Conditions with nothing to do here: ``wet_ground``, ``incomplete_echo`` and snow on the ground change the
 world (:mod:`tolid_sim.conditions.world`: wet road material, dark paint, snow-covered ground colour),
 which the renderer draws through MuJoCo; ``beam_missing``, ``crosstalk`` and ``cross_sensor`` are LiDAR
-faults. This module imports no MuJoCo of its own and uses numpy only.
+faults. The effects are numpy only (MuJoCo comes in with :mod:`.renderer`, for ``CameraFrame``).
 """
 
 from __future__ import annotations
@@ -281,16 +281,20 @@ class CameraEffects:
 
 
 _RAYS: dict[tuple[bytes, tuple[int, int]], tuple[np.ndarray, np.ndarray]] = {}
+RAY_CACHE_CAMERAS = 8
+"""The pixel rays of this many cameras (K and size) are kept between frames, ~17 MB each at 1600 x 900."""
 
 
 def _rays(K: np.ndarray, size: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`geometry.pixel_rays` (H, W, 3) and their lengths (H, W), kept for the last few cameras."""
-    key = (np.asarray(K, dtype=np.float64).tobytes(), tuple(size))
+    """(2, H, W) float32 x/z and y/z of :func:`geometry.pixel_rays` (z = 1) and (H, W) float32 ray
+    lengths ``|K^-1 (u, v, 1)|``, kept for the last :data:`RAY_CACHE_CAMERAS` cameras."""
+    key = (np.asarray(K, dtype=np.float64).tobytes(), (int(size[0]), int(size[1])))
     if key not in _RAYS:
-        if len(_RAYS) >= 16:
+        if len(_RAYS) >= RAY_CACHE_CAMERAS:
             _RAYS.pop(next(iter(_RAYS)))
         rays = geometry.pixel_rays(K, size)
-        _RAYS[key] = (rays, np.linalg.norm(rays, axis=-1))
+        xy = np.ascontiguousarray(np.moveaxis(rays[..., :2], -1, 0), dtype=np.float32)
+        _RAYS[key] = (xy, np.linalg.norm(rays, axis=-1).astype(np.float32))
     return _RAYS[key]
 
 
@@ -325,10 +329,11 @@ def snow_haze(
     snow: Snowfall,
 ) -> np.ndarray:
     """The unresolved flakes beyond the drawn ball: Koschmieder at the snow's extinction over the part of
-    each ray outside the ball, up to the surface or :data:`SNOW_DOMAIN_M`, flakes' brightness as airlight."""
+    each ray outside the ball, up to the surface or :data:`SNOW_DOMAIN_M`, flakes' brightness as airlight.
+    ``rays`` (2, H, W) x/z, y/z and ``ray_norm`` (H, W) as :func:`_rays`; ``r`` (H, W) range (m)."""
     R_wc = frame.T_world_from_cam[:3, :3]
     oc = R_wc.T @ (frame.T_world_from_cam[:3, 3] - snow.centre)  # camera - centre, camera frame
-    b = (rays @ oc) / ray_norm  # d . (c - o) with d the unit ray
+    b = (rays[0] * oc[0] + rays[1] * oc[1] + oc[2]) / ray_norm  # d . (c - o), d the unit ray
     disc = b**2 - (oc @ oc - snow.radius**2)
     root = np.sqrt(np.maximum(disc, 0.0))
     end = np.where(hit, np.minimum(r, SNOW_DOMAIN_M), SNOW_DOMAIN_M)
@@ -435,7 +440,8 @@ def shake_blur(
     lin: np.ndarray, frame: CameraFrame, depth: np.ndarray, rays: np.ndarray, shake_world: np.ndarray
 ) -> np.ndarray:
     """Average of the image along each surface point's path as the camera moves by ``s Delta``,
-    s uniform in [-1/2, 1/2] (module docstring, effect 3); pixels with no surface do not move."""
+    s uniform in [-1/2, 1/2] (module docstring, effect 3); pixels with no surface do not move.
+    ``rays`` (2, H, W) x/z, y/z as :func:`_rays`; ``shake_world`` (3,) m, world frame."""
     W, H = frame.size
     delta = frame.T_world_from_cam[:3, :3].T @ np.asarray(shake_world, dtype=np.float64)  # camera frame
     idx = np.flatnonzero(depth.reshape(-1) > 0)  # the pixels that move
@@ -443,8 +449,8 @@ def shake_blur(
         return lin
     K = frame.K
     z = depth.reshape(-1)[idx].astype(np.float64)
-    X = rays[..., 0].reshape(-1)[idx] * z  # the surface point of every such pixel, camera frame
-    Y = rays[..., 1].reshape(-1)[idx] * z
+    X = rays[0].reshape(-1)[idx] * z  # the surface point of every such pixel, camera frame
+    Y = rays[1].reshape(-1)[idx] * z
 
     def at(s: float) -> tuple[np.ndarray, np.ndarray]:
         x, y, zz = X - s * delta[0], Y - s * delta[1], z - s * delta[2]

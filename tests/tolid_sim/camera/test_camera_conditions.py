@@ -175,6 +175,19 @@ def test_a_flake_in_fog_is_fogged_at_its_own_range() -> None:
     assert lin[0, 0, 0] == pytest.approx(cc.AIRLIGHT_LINEAR, abs=1e-7)  # far from the flake: fog alone
 
 
+def test_unresolved_flakes_haze_the_path_outside_the_ball() -> None:
+    beta = 0.01
+    model = cc.SnowModel(density_per_m3=1.0, mean_diameter_m=1e-3, haze_per_m=beta, fall_m=0.0)
+    # the ball (radius 3 m) centred 1 m ahead on the optical axis: the principal ray leaves it at 4 m
+    snow = cc.Snowfall(np.zeros((0, 3)), np.zeros(0), np.array([0.0, 0.0, 1.0]), 3.0, model)
+    u0, v0 = int(K[0, 2]), int(K[1, 2])
+    for surface, path in ((0.0, cc.SNOW_DOMAIN_M - 4.0), (10.0, 6.0), (2.0, 0.0)):
+        depth = np.full((H, W), surface)
+        lin = cc.CameraEffects(snow=snow).apply_linear(_frame(np.zeros((H, W, 3), np.uint8), depth))
+        expected = cc.SNOW_LINEAR * (1 - math.exp(-beta * path))  # black scene behind
+        assert lin[v0, u0, 0] == pytest.approx(expected, abs=1e-6), surface
+
+
 def test_heavy_snow_covers_more_of_the_image_than_light() -> None:
     # the ego's front camera, 1.5 m up, looking along +x over open ground (no surface: flakes and haze only)
     T_world_from_cam = geometry.make_transform(geometry.R_BODY_FROM_OPENCV, [1.5, 0.0, 1.5])
