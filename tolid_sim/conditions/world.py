@@ -34,11 +34,23 @@ VEHICLE_CLASSES = ("car", "truck", "bus", "trailer", "construction_vehicle", "mo
 """Sim classes whose instances ``incomplete_echo`` may paint dark (Robo3D gen_incomplete_echo.py drops
 points of nuScenes' vehicle classes)."""
 
-NOT_PAINT_MATERIALS = ("glass", "plate", "rubber", "fabric", "light", "lamp")
-"""Visual materials of a vehicle's parts that are not its paint (:mod:`tolid_sim.scene.shapes`: window
-glass, number plates, tyres, the seats seen through the glass; lights by name). A vehicle geom is paint
-when its material is none of these and its LiDAR material is diffuse and opaque (retro gain 0,
-transmission 0: not retroreflective sheeting, not glass)."""
+NOT_PAINT_MATERIALS = (
+    "glass",
+    "plate",
+    "rubber",
+    "fabric",
+    "light",
+    "lamp",
+    "tyre",
+    "tire",
+    "wheel",
+    "reflector",
+)
+"""Words in the visual material name of a vehicle part that is not its paint (:mod:`tolid_sim.scene.shapes`:
+window ``glass``, number ``plate``, tyres in ``rubber``, the seats' ``fabric`` seen through the glass; lights,
+wheels and reflectors of other assets by name). A vehicle geom is paint when its material name contains
+none of these and its LiDAR material is diffuse and opaque (retro gain 0, transmission 0: not
+retroreflective sheeting, not glass)."""
 
 GROUND_CLASSES = ("road", "lane_marking", "parking", "sidewalk", "curb", "other_ground", "terrain")
 """Sim classes that snow covers (``ground_cover``)."""
@@ -129,7 +141,7 @@ def paint_geoms(compiled: CompiledScene, instances: np.ndarray) -> np.ndarray:
     for g in np.nonzero(cand)[0]:
         mat = int(m.geom_matid[g])
         name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_MATERIAL, mat) if mat >= 0 else None
-        if name is None or not any(name.startswith(p) for p in NOT_PAINT_MATERIALS):
+        if name is None or not any(p in name.lower() for p in NOT_PAINT_MATERIALS):
             out.append(int(g))
     return np.asarray(out, dtype=np.int64)
 
@@ -212,31 +224,39 @@ def _set_retro(compiled: CompiledScene, geoms: np.ndarray, values: np.ndarray) -
         compiled.model.geom_user[geoms, USER_RETRO] = compiled.geom_retro[geoms]
 
 
+_COLOUR_ROLES = (int(mujoco.mjtTextureRole.mjTEXROLE_RGB), int(mujoco.mjtTextureRole.mjTEXROLE_RGBA))
+
+
 def _textures(m: mujoco.MjModel, mat: int) -> list[int]:
-    return sorted({int(t) for t in m.mat_texid[mat] if t >= 0})
+    """The colour textures (roles RGB, RGBA) of material ``mat``."""
+    return sorted({int(m.mat_texid[mat, r]) for r in _COLOUR_ROLES if m.mat_texid[mat, r] >= 0})
 
 
 def _recolour(m: mujoco.MjModel, geoms: np.ndarray, fn: Callable[[np.ndarray], np.ndarray]) -> dict[str, Any]:
     """Change what ``geoms`` show in the cameras from colour x to ``fn(x)`` (x in [0, 1] RGB, ``fn``
-    affine per channel), touching nothing any other geom shows (see the module docstring). Returns the
+    affine per channel), touching nothing any other geom shows (see the module docstring). A texture is
+    mapped texel by texel, so a geom shows rgba x fn(texture): fn of what it showed when fn is linear
+    (darkening) or its rgba is white (every builder ground material's, :mod:`tolid_sim.scene.look`;
+    else the blend is approximate). A detached geom shows fn of its mean colour. Returns the
     materials changed in place (``own_materials``) and the geoms given their own colour (``own_rgba``)
     or detached from a shared texture (``untextured``)."""
     target = np.zeros(m.ngeom, bool)
     target[geoms] = True
+    default = np.all(np.isclose(m.geom_rgba, _DEFAULT_RGBA), axis=1)
     uses = [np.nonzero(m.geom_matid == k)[0] for k in range(m.nmat)]
-    own_mat = {k for k in range(m.nmat) if uses[k].size and target[uses[k]].all()}
+    # a material is theirs when only these geoms use it, each showing its colour (default rgba)
+    own_mat = {k for k in range(m.nmat) if uses[k].size and (target & default)[uses[k]].all()}
     tex_mats: dict[int, set[int]] = {}
     for k in range(m.nmat):
         for t in _textures(m, k):
             tex_mats.setdefault(t, set()).add(k)
     own_tex = {t for t, ks in tex_mats.items() if ks <= own_mat}
-    default = np.all(np.isclose(m.geom_rgba, _DEFAULT_RGBA), axis=1)
     changed_mats: set[int] = set()
     own_rgba, untextured = [], []
     for g in geoms:
         k = int(m.geom_matid[g])
         texs = _textures(m, k) if k >= 0 else []
-        if k >= 0 and default[g] and k in own_mat and all(t in own_tex for t in texs):
+        if k in own_mat and all(t in own_tex for t in texs):
             changed_mats.add(k)  # the material (and its textures) belong to these geoms alone
             continue
         base = (m.geom_rgba[g, :3] if not default[g] or k < 0 else m.mat_rgba[k, :3]).astype(np.float64)
