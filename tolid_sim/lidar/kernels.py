@@ -251,6 +251,8 @@ class ConditionInputs(NamedTuple):
             echo (range, power) for a hard hit at R0 = i·step (:func:`.weather.fog_table`); (0,): no fog.
         flake_r, flake_w, flake_t: (B, K) float32 flakes along each beam, nearest first (range m, echo
             weight, transmission past them; :func:`.weather.draw_flakes`); (0, 0): no snow.
+        snow_tail: mean occluded share per metre of the flakes beyond the K-th
+            (:func:`.weather.snow_tail_extinction`).
         geom_wet: (G + 2,) float64 covered share f of each geom (``wet_ground``); (0,): dry.
         water_index: refractive index of the water film.
         dist_m, geom_m, cos_m: per ray (B · S), the mirrored ray's total path d1 + d2 (inf: none), the
@@ -268,6 +270,7 @@ class ConditionInputs(NamedTuple):
     flake_r: np.ndarray
     flake_w: np.ndarray
     flake_t: np.ndarray
+    snow_tail: float
     geom_wet: np.ndarray
     water_index: float
     dist_m: np.ndarray
@@ -281,7 +284,7 @@ def no_conditions() -> ConditionInputs:
     """Every condition off (empty arrays of the types :func:`sweep_returns_conditions` compiles for)."""
     f64, f32 = np.empty(0, np.float64), np.empty((0, 0), np.float32)
     return ConditionInputs(
-        np.empty(0, np.bool_), 0.0, 1.0, f64, f64, f32, f32, f32, f64, 1.0, f64, np.empty(0, np.int32),
+        np.empty(0, np.bool_), 0.0, 1.0, f64, f64, f32, f32, f32, 0.0, f64, 1.0, f64, np.empty(0, np.int32),
         np.empty(0, np.float32), -1, -1,
     )  # fmt: skip
 
@@ -329,9 +332,11 @@ def _condition_candidates(
 
     In order: a wet geom's echo keeps (1 − f) + f·(1 − R(θ))² of its power and each sub-ray on it adds a
     mirror ghost of share (f·R(θ))²/S at its mirrored path's length; a candidate behind flakes keeps the
-    share they pass, and the flakes nearer than the beam's nearest candidate R0 (else ``range_max``) are
-    candidates; every echo so far is attenuated by exp(−2α·d); the fog's soft-target echo for R0 is
-    added (its power already holds the extinction)."""
+    share they pass (of the flakes nearer than both it and R0; beyond the K-th flake, their mean
+    transmission exp(−``snow_tail``·Δr)), and the flakes nearer than the beam's nearest candidate R0
+    (else ``range_max``) are candidates; every echo so far is attenuated by exp(−2α·d); the fog's
+    soft-target echo for R0 is added (its power already holds the extinction). Candidates left with no
+    power (behind a flake that fills the footprint, flakes inside the receiver's blind zone) are removed."""
     r0 = cd[0] if n > 0 else range_max
     wet = cond.geom_wet
     if wet.shape[0] > 0:
@@ -359,11 +364,13 @@ def _condition_candidates(
     if cond.flake_r.shape[0] > 0:
         K = cond.flake_r.shape[1]
         for i in range(n):
-            k = 0
-            while k < K and cond.flake_r[b, k] < min(cd[i], r0):
+            k, reach = 0, min(cd[i], r0)
+            while k < K and cond.flake_r[b, k] < reach:
                 k += 1
             if k > 0:
                 cw[i] *= cond.flake_t[b, k - 1]
+            if k == K:  # past the sampled flakes: their mean transmission
+                cw[i] *= math.exp(-cond.snow_tail * (reach - cond.flake_r[b, K - 1]))
         for k in range(K):
             r = float(cond.flake_r[b, k])
             if not r < r0:
@@ -387,6 +394,12 @@ def _condition_candidates(
                 SURFACE_AIRBORNE,
             )
             n += 1
+    k = 0
+    for i in range(n):  # wholly occluded echoes (and flakes inside the receiver's blind zone) carry nothing
+        if cw[i] > 0.0:
+            cd[k], cw[k], cg[k], cc[k], cs[k] = cd[i], cw[i], cg[i], cc[i], cs[i]
+            k += 1
+    n = k
     for i in range(1, n):  # insertion sort by distance
         j = i
         while j > 0 and cd[j - 1] > cd[j]:

@@ -426,6 +426,7 @@ class _SweepConditions:
     fog_alpha: float
     fog: weather.FogTable | None
     flakes: tuple[np.ndarray, np.ndarray, np.ndarray] | None  # (C·J, K) float32 range, weight, transmission
+    snow_tail: float  # mean occluded share per metre beyond the sampled flakes
     geom_wet: np.ndarray | None  # (G + 2,) float64 covered share
     water_index: float
     mirror: np.ndarray | None  # (G,) bool: geoms that mirror the beam (the backends' mirror casts)
@@ -454,6 +455,7 @@ class _SweepConditions:
             fr,
             fw,
             ft,
+            float(self.snow_tail),
             none.geom_wet if self.geom_wet is None else self.geom_wet,
             float(self.water_index),
             dist_m,
@@ -510,7 +512,7 @@ def _sweep_conditions(
     if p is not None:
         fog = weather.fog_table(p, float(lidar.intensity.atmosphere_attenuation))
         fog_alpha = float(p["extinction_per_m"])
-    flakes = None
+    flakes, snow_tail = None, 0.0
     p = conds.get("snow")
     if p is not None:
         div = lidar.divergence
@@ -519,6 +521,7 @@ def _sweep_conditions(
         )
         assert condition_rng is not None
         flakes = weather.draw_flakes(C * J, p, theta, condition_rng)
+        snow_tail = weather.snow_tail_extinction(p)
     geom_wet = mirror = None
     water_index = 1.33
     p = conds.get("wet_ground")
@@ -534,8 +537,8 @@ def _sweep_conditions(
             )
     labels, materials = _pseudo_geoms(compiled)
     return _SweepConditions(
-        beam_dead, fog_alpha, fog, flakes, geom_wet, water_index, mirror, vibration, labels, materials,
-        airborne, snow_geom,
+        beam_dead, fog_alpha, fog, flakes, snow_tail, geom_wet, water_index, mirror, vibration, labels,
+        materials, airborne, snow_geom,
     )  # fmt: skip
 
 

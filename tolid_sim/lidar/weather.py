@@ -65,8 +65,9 @@ ROBO3D_BEAM_DIVERGENCE_RAD = 0.003
 SNOW_OVERLAP_START_M, SNOW_OVERLAP_FULL_M = 0.9, 1.0
 """Receiver overlap for flake echoes: Hahner's ParameterSet defaults r_1 / r_2 (``fog_simulation.py``)."""
 FLAKES_PER_BEAM = 16
-"""The nearest this many flakes of each beam are sampled; farther ones (beyond ~30 m in heavy snow) each
-occlude less than 0.1 % of the footprint and are left out."""
+"""The nearest this many flakes of each beam are sampled (as far as ~18 m in light, ~37 m in heavy snow
+for a 3 mrad beam); farther ones each occlude ~0.01-0.04 % of the footprint on average, too little to
+echo, and enter by their mean transmission (:func:`snow_tail_extinction`)."""
 GROUND_CLASSES = ("road", "lane_marking", "parking", "sidewalk", "curb", "other_ground")
 """Sim classes a water film covers (``wet_ground``)."""
 FOG_TABLE_STEP_M = 0.01
@@ -228,6 +229,14 @@ def draw_flakes(
     before = np.concatenate([np.ones((n_beams, 1)), trans[:, :-1]], axis=1)
     w = share * before * overlap(r, SNOW_OVERLAP_START_M, SNOW_OVERLAP_FULL_M)
     return r.astype(np.float32), w.astype(np.float32), trans.astype(np.float32)
+
+
+def snow_tail_extinction(params: dict[str, float]) -> float:
+    """Mean occluded share of a beam per metre by flakes that each occlude a small share:
+    n·π·<D²>/4 = n·π/(2Λ²) (exponential sizes: <D²> = 2/Λ²); for a Poisson process of flakes the expected
+    transmission over Δr is exp(−that·Δr), independent of the footprint (1/m)."""
+    n, lam = snow_number_density(params)
+    return n * math.pi / (2.0 * lam * lam)
 
 
 def expected_flakes(params: dict[str, float], divergence_rad: float, range_m: float) -> float:
