@@ -19,23 +19,24 @@ Effects, in the order they are applied (all in linear light: the sRGB image is d
    renderer's (start/end distances in multiples of the model extent, ../shared/reference/realism.md
    "Fog physics"), not Koschmieder's, so it could not give the LiDAR's visibility exactly; the
    depth-based blend does.
-2. **snow** (``snowfall_rate_mm_h``, ``terminal_velocity_m_s``): the falling flakes. Their volume
-   fraction is Hahner et al.'s occupancy ``rho_w S / (3.6e6 rho_s v)`` (CVPR 2022; Robo3D
-   create/kitti_c/snow/sampling.py ``compute_occupancy``, snow density 0.1 g/cm^3), their diameters
-   exponential with Gunn & Marshall's (1958) rate ``25.5 R^-0.48`` /cm at the rain-equivalent rate
-   ``R = (S / (487 rho_s D v))^1.5`` mm/h (sampling.py ``snowfall_rate_to_rainfall_rate``, D = 3 mm),
-   capped at 2 cm (sampling.py), so the number density is the volume fraction over the mean flake
-   volume. Flakes are sampled uniformly in a ball around the ego (world frame), projected with
-   :func:`tolid_sim.geometry.project_points`, and drawn as soft discs of their projected size, widened
-   by the lens's defocus (focused at infinity, entrance pupil :data:`APERTURE_M`) at constant total
-   opacity, at least one pixel with the opacity of their area, occluded per pixel by the scene's depth,
-   streaked vertically by their fall during the exposure (:data:`EXPOSURE_S` x terminal velocity) and
-   themselves fogged at their range. The flakes beyond the ball are too small to resolve; they act as a
-   medium of extinction ``n (pi/4) E[D^2]`` (their geometric cross-section per volume) with the flakes'
-   brightness as airlight, over the ray's path outside the ball up to :data:`SNOW_DOMAIN_M` (the radius
-   of Hahner's particle domain, sampling.py ``r = 80.0``). Under Gunn-Marshall heavier snow has FEWER,
-   larger flakes per cubic metre (about 1150 / 400 / 140 per m^3 at Robo3D's light / moderate / heavy
-   settings) and more cross-section (the haze extinction rises with severity).
+2. **snow** (``snowfall_rate_mm_h``, ``terminal_velocity_m_s``): the falling flakes, the same snowfall as
+   the LiDAR's (:func:`tolid_sim.lidar.weather.snow_number_density`): Hahner et al.'s volume share ``S /
+   (3.6e6 rho_s v)`` (CVPR 2022; Robo3D create/kitti_c/snow/sampling.py ``compute_occupancy``, rho_s 0.1
+   g/cm^3) over the mean flake volume of Gunn & Marshall's (1958) exponential diameters, rate ``25.5
+   R^-0.48`` /cm at the rain-equivalent rate ``R = (S / (487 rho_s D v))^1.5`` mm/h
+   (``snowfall_rate_to_rainfall_rate``, D = 3 mm); diameters exponential, uncapped as the LiDAR's (Robo3D
+   redraws above 2 cm, which changes n by under 2 % at heavy). Flakes are sampled uniformly in a ball
+   around the ego (world frame), projected with :func:`tolid_sim.geometry.project_points`, and drawn as
+   soft discs of their projected size, widened by the lens's defocus (focused at infinity, entrance pupil
+   :data:`APERTURE_M`) at constant total opacity, at least one pixel with the opacity of their area,
+   occluded per pixel by the scene's depth, streaked vertically by their fall during the exposure
+   (:data:`EXPOSURE_S` x terminal velocity) and themselves fogged at their range. The flakes beyond the
+   ball are too small to resolve; they act as a medium of extinction ``n (pi/4) <D^2>`` (their geometric
+   cross-section per volume) with the flakes' brightness as airlight, over the ray's path outside the ball
+   up to :data:`SNOW_DOMAIN_M` (the radius of Hahner's particle domain, sampling.py ``r = 80.0``). Under
+   Gunn-Marshall heavier snow has FEWER, larger flakes per cubic metre (about 1150 / 400 / 140 per m^3 at
+   Robo3D's light / moderate / heavy settings) and more cross-section (the haze extinction rises with
+   severity).
 3. **motion_blur** (``translation_std_m`` sigma): the mount's jitter moves the camera during the
    exposure by a displacement drawn as the LiDAR's per-column jitter (N(0, 0.1 sigma) in the ego's x and
    y, N(0, 0.05 sigma) in z, clipped at 3 sigma: Robo3D create/kitti_c/motion_blur/gen_motion_blur.py),
@@ -65,6 +66,7 @@ import numpy as np
 from .. import geometry
 from ..conditions.registry import ConditionSet
 from ..errors import UserError
+from ..lidar.weather import snow_number_density
 from .renderer import CameraFrame
 
 # --- sRGB transfer (IEC 61966-2-1) ----------------------------------------------------------------
@@ -107,15 +109,6 @@ mean ~216), the sky a fog bank replaces. Ours."""
 SNOW_LINEAR = 0.9
 """A flake's linear brightness: fresh snow's visible albedo ~0.9 (Warren, "Optical properties of snow",
 Rev. Geophys. 20(1), 1982), on the scale where a white diffuse surface in full light is 1.0."""
-
-SNOW_DENSITY_G_CM3 = 0.1
-"""Snowflake density (g/cm^3): Robo3D create/kitti_c/snow/sampling.py default (0.01-0.2 by wetness)."""
-
-RAIN_CONVERSION_DIAMETER_M = 0.003
-"""Flake diameter in Hahner's snowfall -> rain-rate conversion (sampling.py ``snowflake_diameter=0.003``)."""
-
-MAX_DIAMETER_M = 0.02
-"""Largest flake: sampling.py ``dart_throwing`` redraws diameters above 20 mm."""
 
 SNOW_DOMAIN_M = 80.0
 """How far the snowfall reaches along a ray: the radius of Hahner's particle domain (sampling.py
@@ -163,35 +156,6 @@ MAX_BLUR_SAMPLES = 48
 # --- snowfall ---------------------------------------------------------------------------------------
 
 
-def snow_volume_fraction(snowfall_rate_mm_h: float, terminal_velocity_m_s: float) -> float:
-    """Share of the air's volume that is snow: ``rho_w S / (3.6e6 rho_s v)`` (Hahner et al., CVPR 2022;
-    sampling.py ``compute_occupancy``; water 1 g/cm^3, snow :data:`SNOW_DENSITY_G_CM3`)."""
-    return snowfall_rate_mm_h / (3.6e6 * SNOW_DENSITY_G_CM3 * terminal_velocity_m_s)
-
-
-def rain_equivalent_rate_mm_h(snowfall_rate_mm_h: float, terminal_velocity_m_s: float) -> float:
-    """The rain rate Gunn-Marshall is evaluated at: ``(S / (487 rho_s D v))^1.5`` mm/h (sampling.py
-    ``snowfall_rate_to_rainfall_rate``, rho_s 0.1 g/cm^3, D 3 mm)."""
-    k = 487.0 * SNOW_DENSITY_G_CM3 * RAIN_CONVERSION_DIAMETER_M * terminal_velocity_m_s
-    return float((snowfall_rate_mm_h / k) ** 1.5)
-
-
-def gunn_marshall_mean_diameter_m(rain_rate_mm_h: float) -> float:
-    """Mean of Gunn & Marshall's (1958) exponential flake-diameter distribution: 1 / (25.5 R^-0.48) cm."""
-    return 0.01 / (25.5 * rain_rate_mm_h**-0.48)
-
-
-def _truncated_moment(scale: float, order: int) -> float:
-    """E[D^order] of an exponential of mean ``scale`` truncated at :data:`MAX_DIAMETER_M` (order 2 or 3)."""
-    c, s = MAX_DIAMETER_M, scale
-    e = math.exp(-c / s)
-    if order == 2:
-        num = 2 * s**2 - e * (c**2 + 2 * c * s + 2 * s**2)
-    else:
-        num = 6 * s**3 - e * (c**3 + 3 * c**2 * s + 6 * c * s**2 + 6 * s**3)
-    return num / (1.0 - e)
-
-
 @dataclass(frozen=True)
 class SnowModel:
     """The snowfall of one severity: flakes per m^3, mean diameter (m) and the haze extinction (1/m)."""
@@ -203,21 +167,19 @@ class SnowModel:
 
     @classmethod
     def from_params(cls, params: dict[str, float]) -> SnowModel:
-        S, v = float(params["snowfall_rate_mm_h"]), float(params["terminal_velocity_m_s"])
-        if not (S > 0 and v > 0):
-            raise UserError(f"snow: snowfall_rate_mm_h {S} and terminal_velocity_m_s {v} must be positive")
-        scale = gunn_marshall_mean_diameter_m(rain_equivalent_rate_mm_h(S, v))
-        n = snow_volume_fraction(S, v) / (math.pi / 6.0 * _truncated_moment(scale, 3))
-        return cls(n, scale, n * math.pi / 4.0 * _truncated_moment(scale, 2), v * EXPOSURE_S)
+        """The LiDAR's snowfall (:func:`tolid_sim.lidar.weather.snow_number_density`: n and Gunn-Marshall's
+        rate Lambda), with the haze extinction ``n (pi/4) <D^2>``, ``<D^2> = 2 / Lambda^2``."""
+        n, lam = snow_number_density(params)  # one-line UserError for bad params
+        fall = float(params["terminal_velocity_m_s"]) * EXPOSURE_S
+        return cls(n, 1.0 / lam, n * math.pi / 4.0 * 2.0 / lam**2, fall)
 
     def ball_radius_m(self) -> float:
         """Radius of the ball whose expected flake count is :data:`MAX_FLAKES` (at most 15 m)."""
         return min(MAX_BALL_RADIUS_M, (MAX_FLAKES / (self.density_per_m3 * 4.0 / 3.0 * math.pi)) ** (1 / 3))
 
     def sample_diameters(self, rng: np.random.Generator, n: int) -> np.ndarray:
-        """(n,) diameters (m): exponential of the mean diameter truncated at 2 cm (inverse CDF)."""
-        cap = 1.0 - math.exp(-MAX_DIAMETER_M / self.mean_diameter_m)
-        return -self.mean_diameter_m * np.log1p(-rng.uniform(0.0, cap, n))
+        """(n,) diameters (m): exponential of the mean diameter, as the LiDAR's flakes."""
+        return self.mean_diameter_m * rng.standard_exponential(n)
 
 
 @dataclass(frozen=True)

@@ -99,28 +99,28 @@ def test_flake_count_radius_and_sizes_match_the_density(severity: int) -> None:
     assert r.max() <= R
     inner = np.count_nonzero(r < R / 2) / n  # uniform in volume: 1/8 within half the radius
     assert abs(inner - 1 / 8) < 4 * math.sqrt(1 / 8 * 7 / 8 / n)
-    assert snow.diameters.max() <= cc.MAX_DIAMETER_M
-    # exponential (truncation at 2 cm negligible at these means): mean and sd both the scale, 4 sigma
+    # exponential: mean and sd both the scale, 4 sigma
     assert abs(snow.diameters.mean() - model.mean_diameter_m) < 4 * model.mean_diameter_m / math.sqrt(n)
 
 
 def test_snow_density_follows_gunn_marshall_at_robo3ds_settings() -> None:
-    # Hand values: S = 0.5 mm/h, v = 2 m/s: occupancy 0.5 / (3.6e6 * 0.1 * 2) = 6.944e-7 (the file name of
-    # Robo3D's light particle set, snow/npy/gunn_2.2383844962893775_6.944444444444445e-07_*.npy, gives the
-    # rain rate 2.2384 mm/h and this occupancy); mean diameter 1 / (25.5 * 2.2384^-0.48) cm = 0.5773 mm;
-    # number density = occupancy / (pi/6 * 6 * s^3) ~ 1149 per m^3 (truncation at 2 cm: < 1e-9 relative).
-    light = CONDITIONS["snow"].params[0]
-    assert cc.rain_equivalent_rate_mm_h(0.5, 2.0) == pytest.approx(2.2383844962893775, rel=1e-12)
-    assert cc.snow_volume_fraction(0.5, 2.0) == pytest.approx(6.944444444444445e-07, rel=1e-12)
-    m = cc.SnowModel.from_params(light)
+    # Hand values from Robo3D's light particle set, snow/npy/gunn_2.2383844962893775_6.944444444444445e-07_*:
+    # S = 0.5 mm/h, v = 2 m/s give the rain-equivalent rate 2.2384 mm/h and the occupancy
+    # 0.5 / (3.6e6 * 0.1 * 2) = 6.944e-7; mean diameter 1 / (25.5 * 2.2384^-0.48) cm = 0.5773 mm; number
+    # density = occupancy / (pi/6 <D^3>) = occupancy / (pi s^3) ~ 1149 per m^3.
+    m = cc.SnowModel.from_params(CONDITIONS["snow"].params[0])
     s = 0.01 / (25.5 * 2.2383844962893775**-0.48)
-    assert m.mean_diameter_m == pytest.approx(s, rel=1e-12)
-    assert m.density_per_m3 == pytest.approx(6.944444444444445e-07 / (math.pi * s**3), rel=1e-6)
-    assert m.haze_per_m == pytest.approx(m.density_per_m3 * math.pi / 4 * 2 * s**2, rel=1e-6)
+    assert m.mean_diameter_m == pytest.approx(s, rel=1e-9)
+    assert m.density_per_m3 == pytest.approx(6.944444444444445e-07 / (math.pi * s**3), rel=1e-9)
+    assert m.density_per_m3 == pytest.approx(1148.7, abs=0.1)
+    assert m.haze_per_m == pytest.approx(m.density_per_m3 * math.pi / 4 * 2 * s**2, rel=1e-9)
+    assert m.fall_m == pytest.approx(2.0 * cc.EXPOSURE_S)
     models = [cc.SnowModel.from_params(p) for p in CONDITIONS["snow"].params]
     # heavier snow: fewer, larger flakes and more cross-section per volume
     assert models[0].density_per_m3 > models[1].density_per_m3 > models[2].density_per_m3
     assert models[0].haze_per_m < models[1].haze_per_m < models[2].haze_per_m
+    with pytest.raises(UserError, match="snow"):
+        cc.SnowModel.from_params({"snowfall_rate_mm_h": 0.0, "terminal_velocity_m_s": 1.6})
 
 
 def test_a_flake_lands_at_its_projected_pixel() -> None:
