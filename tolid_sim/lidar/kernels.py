@@ -149,13 +149,16 @@ def _echoes(
     """Merge the distance-sorted candidates into echoes: a candidate within ``separation`` (m) of its
     echo's first candidate joins it (one pulse). Echo e gets ``ed`` its nearest distance, ``ep`` its
     received power (sum of share x :func:`.realism.received_power`), ``er`` the candidate of most
-    power (its labels, incidence and surface code stand for the echo) and ``ew`` the echo's power as
-    a share of that candidate's full-beam power (its ``weight``). Returns the number of echoes."""
+    power (its labels, incidence and surface code stand for the echo; a mirror ghost, ``SURFACE_GHOST``,
+    only when the echo has no other candidate, since the echo's range is its nearest candidate's) and
+    ``ew`` the echo's power as a share of that candidate's full-beam power (its ``weight``). Returns the
+    number of echoes."""
     m = 0
     i = 0
     while i < n:
         d0 = cd[i]
         total, best, best_p = 0.0, i, -1.0
+        real, real_p = -1, -1.0  # the strongest candidate that is no mirror ghost
         total_w = 0.0
         j = i
         while j < n and cd[j] - d0 <= separation:
@@ -166,7 +169,11 @@ def _echoes(
             total_w += cw[j]
             if p > best_p:
                 best, best_p = j, p
+            if cs[j] != SURFACE_GHOST and p > real_p:
+                real, real_p = j, p
             j += 1
+        if cs[best] == SURFACE_GHOST and real >= 0:
+            best = real  # a ghost merged with a real echo: the point lies on the real surface, labelled so
         g = cg[best]
         p_rep = received_power(realism, cd[best], cc[best], geom_reflectivity[g], geom_retro[g])
         ed[m], ep[m], er[m] = d0, total, best
