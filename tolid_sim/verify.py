@@ -57,6 +57,19 @@ corpora of the nuscenes, semantickitti and pandasetgt presets at camera scales 0
 the facades beside it) leaves depth and class on those planes unchanged, and points pushed below the
 ground count as occluded, so such a move may pass at low camera resolution. Each threshold can be set
 or skipped (``--max-...``, ``--skip-check``) and the gate switched off (``--no-thresholds``).
+
+Under adverse conditions (the manifest's ``conditions``, :mod:`tolid_sim.conditions`) integrity is
+checked as always, and consistency on the surfaces that should still agree: points of sim class
+``weather`` (fog backscatter, snowflakes) and ``noise`` (crosstalk, mirror ghosts below a wet road) are
+no surface any camera shows and are left out, like points on or behind glass. Expected deviations:
+``motion_blur`` moves every point with the mount's vibration (a whole-sweep offset of std σ_t per axis
+plus per-column jitter), so the gate allows a displacement D = 3·σ_t·sqrt(1.01) (9.1 / 18.2 / 30.2 cm at
+the three severities): the median D more, the p99 and the class agreement D / Z_NEAR more (measured
+on a heavy nuScenes corpus: median 13.4 cm, class agreement 97.0-100 % per camera, against 2.2 cm and
+99.9 % clean). ``fog`` and ``snow`` leave fewer points to compare (their far returns are lost, near
+ones are the fog's); the others (``beam_missing``, ``cross_sensor``, ``crosstalk``, ``incomplete_echo``,
+``wet_ground``) keep the clean figures on the points they keep. Cameras under fog, snow and motion blur
+have their RGB changed, never their depth and class images.
 """
 
 from __future__ import annotations
@@ -176,15 +189,22 @@ class Thresholds:
         """No consistency check (``--no-thresholds``)."""
         return cls(enabled=False)
 
-    def limits(self, noise_m: float, footprint_rad: float, n_compared: int) -> dict[str, float | None]:
+    def limits(
+        self, noise_m: float, footprint_rad: float, n_compared: int, displacement_m: float = 0.0
+    ) -> dict[str, float | None]:
         """The limit of each of :data:`CHECKS` for a camera of pixel footprint ``footprint_rad`` (rad)
-        with ``n_compared`` compared points on a rig of range noise ``noise_m`` (m); None = skipped."""
-        a = CLASS_BASE + K_CLASS * footprint_rad
+        with ``n_compared`` compared points on a rig of range noise ``noise_m`` (m); None = skipped.
+        ``displacement_m`` D: how far a point may be moved by design (3 std of ``motion_blur``'s mount
+        vibration): the median allows D more, and D seen from the nearest compared depth Z_NEAR counts
+        as D / Z_NEAR more relative depth error and more pixel footprint for the class agreement."""
+        shift = displacement_m / Z_NEAR_M
+        a = CLASS_BASE + K_CLASS * (footprint_rad + shift)
         derived = {
-            "median-depth": 2.0 * noise_m + TESSELLATION_M,
+            "median-depth": 2.0 * noise_m + TESSELLATION_M + displacement_m,
             "p99-rel-depth": SEAM_REL
             + (2.576 * noise_m + TESSELLATION_M) / Z_NEAR_M
-            + K_STEP * footprint_rad,
+            + K_STEP * footprint_rad
+            + shift,
             "class-agreement": max(0.0, 1.0 - a - 3.0 * math.sqrt(a * (1.0 - a) / max(n_compared, 1))),
         }
         given = {
@@ -200,27 +220,34 @@ class Thresholds:
 
 
 def _rig_noise(root: Path, thresholds: Thresholds) -> tuple[float, str]:
-    """(σ in metres, where it came from) for the derived thresholds of the corpus at ``root``: the rig's
-    range noise, combined under ``motion_blur`` with the mount's vibration (:func:`vibration_std`)."""
+    """(σ in metres, where it came from) for the derived thresholds of the corpus at ``root``: the range
+    noise of the rig (of its base rig, for a corpus captured under conditions)."""
     if thresholds.lidar_noise_m is not None:
         return thresholds.lidar_noise_m, "--lidar-noise-m"
     try:
         manifest = json.loads((root / "manifest.json").read_text())
     except (OSError, ValueError):
         manifest = {}
-    sigma, source = _preset_noise(manifest)
-    vib = vibration_std(manifest)
-    if vib > 0:
-        return math.hypot(sigma, vib), f"{source} with motion_blur vibration {100 * vib:.1f} cm"
-    return sigma, source
+    return _preset_noise(manifest)
+
+
+def _displacement(root: Path) -> float:
+    """D (m): the displacement a point of the corpus at ``root`` may have by design, 3 standard
+    deviations of its ``motion_blur`` vibration (:func:`vibration_std`; 0 without the condition)."""
+    try:
+        manifest = json.loads((root / "manifest.json").read_text())
+    except (OSError, ValueError):
+        return 0.0
+    return 3.0 * vibration_std(manifest)
 
 
 def vibration_std(manifest: Any) -> float:
     """The std (m) of a point's displacement along any one direction under the manifest's
     ``motion_blur`` condition (0 without it): the whole-sweep mount offset N(0, σ_t²) per axis plus the
     per-column jitter (0.1 σ_t)² (:mod:`tolid_sim.conditions.registry`), i.e. σ_t·sqrt(1.01). A camera
-    sees a point moved by it along its ray (depth) and across (class at edges), so verify counts it as
-    range noise: the expected deviation of a motion-blurred corpus, not a defect."""
+    sees a point moved by it along its ray (depth) and across it (class at edges): the gate allows
+    3 of them (:meth:`Thresholds.limits`' ``displacement_m``), the expected deviation of a motion-blurred
+    corpus, not a defect. Most of it is the whole-sweep offset, the same for every point of a sweep."""
     conditions = manifest.get("conditions") if isinstance(manifest, dict) else None
     for c in conditions if isinstance(conditions, list) else []:
         if isinstance(c, dict) and c.get("name") == "motion_blur":
@@ -362,9 +389,15 @@ def apply_gate(report: VerifyReport, thresholds: Thresholds, footprints: dict[st
     add one problem per failed figure. ``footprints`` maps each camera (and ``"all cameras"``) to its
     pixel angular footprint in radians."""
     report.noise = _rig_noise(report.root, thresholds)
+    shift = 0.0 if thresholds.lidar_noise_m is not None else _displacement(report.root)
+    if shift > 0:
+        report.noise = (
+            report.noise[0],
+            f"{report.noise[1]}; motion_blur moves points by up to {100 * shift:.0f} cm",
+        )
     for name, stats in report.consistency.items():
         n = int(stats.get("n_compared", 0))
-        limits = thresholds.limits(report.noise[0], footprints.get(name, 0.0), n)
+        limits = thresholds.limits(report.noise[0], footprints.get(name, 0.0), n, shift)
         judged = n >= thresholds.min_compared_points
         report.gate[name] = {"limits": limits, "judged": judged, "min_points": thresholds.min_compared_points}
         for check, limit in limits.items():

@@ -75,3 +75,16 @@ def test_vibration_std_from_the_manifest():
     assert vibration_std({"conditions": [ref.record()]}) == pytest.approx(0.10 * math.sqrt(1.01))
     assert vibration_std({"conditions": [ConditionRef("fog", 1).record()]}) == 0.0
     assert vibration_std({}) == 0.0 and vibration_std([]) == 0.0
+
+
+def test_gate_allows_the_motion_blur_displacement():
+    """D = 0.3 m: the median limit grows by D, the p99 by D / Z_NEAR, the class share by K_CLASS·D/Z_NEAR."""
+    from tolid_sim.verify import K_CLASS, Z_NEAR_M, Thresholds
+
+    clean = Thresholds().limits(0.02, 0.003, 10**6)
+    blurred = Thresholds().limits(0.02, 0.003, 10**6, 0.3)
+    assert blurred["median-depth"] - clean["median-depth"] == pytest.approx(0.3)
+    assert blurred["p99-rel-depth"] - clean["p99-rel-depth"] == pytest.approx(0.3 / Z_NEAR_M)
+    assert clean["class-agreement"] - blurred["class-agreement"] == pytest.approx(
+        K_CLASS * 0.3 / Z_NEAR_M, rel=0.01
+    )
