@@ -56,6 +56,7 @@ from .rays import (
     SweepHits,
     SweepRays,
     check_mirror,
+    mirror_ego_candidates,
     mirror_ego_frame,
     mirror_fields,
     mirror_rays,
@@ -249,6 +250,7 @@ class EmbreeBackend:
         self._mover_all = EmbreeMesh(TriMesh.concat([q for p in parts for q in p])) if trans_movers else None
         self.has_transmission = self._static_all is not None or self._mover_all is not None
         self._ego = EmbreeMesh(self.meshes.ego)
+        self._ego_sphere = self.meshes.ego.bounding_sphere()  # (centre, radius) in the ego frame
         self._ego_body = mujoco.mj_name2id(compiled.model, mujoco.mjtObj.mjOBJ_BODY, EGO_BODY)
         self._ego_cache.clear()
         self.update(data)
@@ -364,7 +366,7 @@ class EmbreeBackend:
             P = rays.poser.pose_interp(self._group_mocap, np.asarray(rays.slice_time)[used])  # (U, G, 3, 4)
             reach = np.where(np.isfinite(dist), dist, mirrored.limit).astype(np.float32)
             org, d_l, limit, ray, pair, t0 = _mirror_mover_rays(
-                mirrored.start, mirrored.dirs, reach, pose.reshape(-1).astype(np.int64), P,
+                mirrored.start, mirrored.dirs, reach, mirrored.column, pose.reshape(-1).astype(np.int64), P,
                 self._group_centre, self._group_radius, self._cell,
             )  # fmt: skip
             if ray.size:
@@ -372,10 +374,11 @@ class EmbreeBackend:
                 P_pair = np.ascontiguousarray(P.reshape(-1, 3, 4))
                 kernels.merge_mover_hits(dist, geom, ng, ray, pair, t0, d_h, g_h, n_h, P_pair)
         if not self._ego.empty:
-            o_e, d_e = mirror_ego_frame(rays, mirrored)
             far = np.where(np.isfinite(dist), dist, mirrored.limit)
-            _, g_e, _ = self._ego.trace(o_e, d_e, far, pool)
-            blocked = g_e >= 0
+            near = np.flatnonzero(mirror_ego_candidates(rays, mirrored, far, *self._ego_sphere))
+            o_e, d_e = mirror_ego_frame(rays, mirrored, near)
+            _, g_e, _ = self._ego.trace(o_e, d_e, far[near], pool)
+            blocked = near[g_e >= 0]
             dist[blocked], geom[blocked], ng[blocked] = np.inf, -1, 0.0
         return dist, geom, ng
 
@@ -464,32 +467,13 @@ class EmbreeBackend:
 
 
 @njit
-def _sphere_clip(
-    start: np.ndarray,
-    dirs: np.ndarray,
-    reach: np.ndarray,
-    i: int,
-    P: np.ndarray,
-    centre: np.ndarray,
-    radius: np.ndarray,
-    g: int,
-    o: np.ndarray,
-    d: np.ndarray,
-) -> tuple[float, float]:
-    """(t0, length) of ray ``i`` (``start``/``dirs`` world frame, up to ``reach[i]``) clipped to the
-    bounding sphere of body ``g`` posed by ``P (3, 4)`` (length <= 0: it misses); ``o``/``d`` get the
-    ray's origin relative to the sphere centre and its direction, both in the body frame."""
-    rx, ry, rz = start[i, 0] - P[0, 3], start[i, 1] - P[1, 3], start[i, 2] - P[2, 3]
-    for c in range(3):
-        o[c] = P[0, c] * rx + P[1, c] * ry + P[2, c] * rz - centre[g, c]
-        d[c] = P[0, c] * dirs[i, 0] + P[1, c] * dirs[i, 1] + P[2, c] * dirs[i, 2]
-    b = o[0] * d[0] + o[1] * d[1] + o[2] * d[2]
-    disc = b * b - (o[0] * o[0] + o[1] * o[1] + o[2] * o[2] - radius[g] * radius[g])
-    if disc < 0:
-        return 0.0, -1.0
-    root = math.sqrt(disc)
-    t0 = max(-b - root, 0.0)
-    return t0, min(reach[i] - t0, -b + root - t0 + 1e-3)
+def _grow(a: np.ndarray, n: int) -> np.ndarray:
+    """``a`` with room for at least ``n`` rows (doubled when full; rows past the old end undefined)."""
+    if n <= a.shape[0]:
+        return a
+    out = np.empty((max(n, 2 * a.shape[0]),) + a.shape[1:], a.dtype)
+    out[: a.shape[0]] = a
+    return out
 
 
 @njit
@@ -497,39 +481,112 @@ def _mirror_mover_rays(
     start: np.ndarray,
     dirs: np.ndarray,
     reach: np.ndarray,
+    column: np.ndarray,
     pose: np.ndarray,
     P: np.ndarray,
     centre: np.ndarray,
     radius: np.ndarray,
     cell: np.ndarray,
 ):  # type: ignore[no-untyped-def]
-    """The reflected rays ``start``/``dirs (R, 3)`` (world frame, each up to ``reach (R,)``) that meet
-    a moving body's bounding sphere, brought into the body's frame (posed by ``P[pose[i], g]``, ``P
-    (U, G, 3, 4)``), clipped to the sphere and shifted into the body's ``cell``: (org (n, 3) f32, dir
-    (n, 3) f32, limit (n,) f32, ray (n,) i64, pair (n,) i64 = pose·G + g, t0 (n,) f64 the distance of
-    the sphere entry from the start), as :func:`.kernels.mover_rays` returns them."""
+    """The reflected rays ``start``/``dirs (R, 3)`` (world frame, each up to ``reach (R,)``; sorted by
+    ``column (R,)``, each column posed by one ``pose[i]``) that meet a moving body's bounding sphere,
+    the body posed by ``P[pose, g] (3, 4)`` (``P (U, G, 3, 4)``): brought into its frame, clipped to the
+    sphere and shifted into its ``cell``. Returns (org (n, 3) f32, dir (n, 3) f32, limit (n,) f32,
+    ray (n,) i64, pair (n,) i64 = pose·G + g, t0 (n,) f64 the sphere entry's distance from the start),
+    as :func:`.kernels.mover_rays` does.
+
+    Culling, all conservative, per column: each ray's reach is cut where it leaves the height band of
+    the bodies' spheres (the world z range they span); then a body is a candidate only if its sphere
+    comes within the largest distance any of the column's cut rays reaches from the plane through the
+    column's first ray and the world vertical; then the exact ray-sphere test."""
     R, G = start.shape[0], centre.shape[0]
-    o, d = np.empty(3), np.empty(3)
+    cap = max(R, 16)
+    org = np.empty((cap, 3), np.float32)
+    dl = np.empty((cap, 3), np.float32)
+    limit = np.empty(cap, np.float32)
+    ray_out = np.empty(cap, np.int64)
+    pair_out = np.empty(cap, np.int64)
+    t0_out = np.empty(cap, np.float64)
+    cw = np.empty((G, 3))
+    cand = np.empty(G, np.int64)
+    cut = np.empty(R)
     n = 0
-    for i in range(R):
+    a = 0
+    while a < R:
+        b = a
+        while b < R and column[b] == column[a]:
+            b += 1
+        u = pose[a]
+        z_lo, z_hi = np.inf, -np.inf
         for g in range(G):
-            if _sphere_clip(start, dirs, reach, i, P[pose[i], g], centre, radius, g, o, d)[1] > 0:
-                n += 1
-    org = np.empty((n, 3), np.float32)
-    dl = np.empty((n, 3), np.float32)
-    limit = np.empty(n, np.float32)
-    ray_out = np.empty(n, np.int64)
-    pair_out = np.empty(n, np.int64)
-    t0_out = np.empty(n, np.float64)
-    j = 0
-    for i in range(R):
-        for g in range(G):
-            t0, lim = _sphere_clip(start, dirs, reach, i, P[pose[i], g], centre, radius, g, o, d)
-            if lim <= 0:
-                continue
             for c in range(3):
-                org[j, c] = o[c] + t0 * d[c] + cell[g, c]
-                dl[j, c] = d[c]
-            limit[j], ray_out[j], pair_out[j], t0_out[j] = lim, i, pose[i] * G + g, t0
-            j += 1
-    return org, dl, limit, ray_out, pair_out, t0_out
+                cw[g, c] = (
+                    P[u, g, c, 0] * centre[g, 0] + P[u, g, c, 1] * centre[g, 1] + P[u, g, c, 2] * centre[g, 2]
+                    + P[u, g, c, 3]
+                )  # fmt: skip
+            z_lo, z_hi = min(z_lo, cw[g, 2] - radius[g]), max(z_hi, cw[g, 2] + radius[g])
+        # The plane through the first ray's start, spanned by its direction and the vertical.
+        nx, ny = dirs[a, 1], -dirs[a, 0]
+        nn = math.sqrt(nx * nx + ny * ny)
+        nx, ny = (nx / nn, ny / nn) if nn > 1e-9 else (0.0, 0.0)
+        dev = 0.0
+        for i in range(a, b):
+            t = float(reach[i])
+            dz = dirs[i, 2]
+            if dz > 0:
+                t = min(t, (z_hi - start[i, 2]) / dz)
+            elif dz < 0:
+                t = min(t, (z_lo - start[i, 2]) / dz)
+            elif start[i, 2] < z_lo or start[i, 2] > z_hi:
+                t = -1.0
+            cut[i] = t
+            if t > 0:
+                off = (start[i, 0] - start[a, 0]) * nx + (start[i, 1] - start[a, 1]) * ny
+                dev = max(dev, abs(off) + t * abs(dirs[i, 0] * nx + dirs[i, 1] * ny))
+        k = 0
+        for g in range(G):
+            if (
+                nn <= 1e-9
+                or abs((cw[g, 0] - start[a, 0]) * nx + (cw[g, 1] - start[a, 1]) * ny) <= radius[g] + dev
+            ):
+                cand[k] = g
+                k += 1
+        for i in range(a, b):
+            if cut[i] <= 0:
+                continue
+            for j in range(k):
+                g = cand[j]
+                ox, oy, oz = start[i, 0] - cw[g, 0], start[i, 1] - cw[g, 1], start[i, 2] - cw[g, 2]
+                bb = ox * dirs[i, 0] + oy * dirs[i, 1] + oz * dirs[i, 2]
+                disc = bb * bb - (ox * ox + oy * oy + oz * oz - radius[g] * radius[g])
+                if disc < 0:
+                    continue
+                root = math.sqrt(disc)
+                t0 = max(-bb - root, 0.0)
+                if t0 > cut[i]:
+                    continue
+                lim = min(reach[i] - t0, -bb + root - t0 + 1e-3)
+                if lim <= 0:
+                    continue
+                if n == org.shape[0]:
+                    org, dl, limit = _grow(org, n + 1), _grow(dl, n + 1), _grow(limit, n + 1)
+                    ray_out, pair_out, t0_out = (
+                        _grow(ray_out, n + 1),
+                        _grow(pair_out, n + 1),
+                        _grow(t0_out, n + 1),
+                    )
+                # the start in the body frame, relative to the sphere centre: R^T (start - t) - centre
+                rx, ry, rz = (
+                    start[i, 0] - P[u, g, 0, 3],
+                    start[i, 1] - P[u, g, 1, 3],
+                    start[i, 2] - P[u, g, 2, 3],
+                )
+                for c in range(3):
+                    lc = P[u, g, 0, c] * dirs[i, 0] + P[u, g, 1, c] * dirs[i, 1] + P[u, g, 2, c] * dirs[i, 2]
+                    oc = P[u, g, 0, c] * rx + P[u, g, 1, c] * ry + P[u, g, 2, c] * rz - centre[g, c]
+                    org[n, c] = oc + t0 * lc + cell[g, c]
+                    dl[n, c] = lc
+                limit[n], ray_out[n], pair_out[n], t0_out[n] = lim, i, u * G + g, t0
+                n += 1
+        a = b
+    return org[:n], dl[:n], limit[:n], ray_out[:n], pair_out[:n], t0_out[:n]

@@ -40,6 +40,7 @@ from .rays import (
     SweepHits,
     SweepRays,
     check_mirror,
+    mirror_ego_candidates,
     mirror_ego_frame,
     mirror_fields,
     mirror_rays,
@@ -222,8 +223,13 @@ class MujocoBackend:
         order = np.argsort(sl, kind="stable")
         start, dirs, limit = mirrored.start, mirrored.dirs, mirrored.limit
         has_ego = self._ego_body >= 0 and self.model.body_mocapid[self._ego_body] >= 0
+        near = np.zeros(n, bool)
+        o_e, d_e = np.zeros((n, 3)), np.zeros((n, 3))
         if has_ego:
-            o_e, d_e = (np.ascontiguousarray(a) for a in mirror_ego_frame(rays, mirrored))
+            egos = self._ego_data_list()
+            near = mirror_ego_candidates(rays, mirrored, limit, *self._ego_sphere)
+            which = np.flatnonzero(near)
+            o_e[which], d_e[which] = mirror_ego_frame(rays, mirrored, which)
         groups = self._no_ego_groups
 
         def work(a: int, b: int, d: mujoco.MjData, ego: mujoco.MjData | None) -> None:
@@ -244,13 +250,13 @@ class MujocoBackend:
                     if self._is_ego[gid[0]]:  # ego-subtree geoms outside the ego group block it
                         continue
                     dist[i], geom[i], normal[i] = r, gid[0], nrm
-                if ego is not None:
+                if ego is not None and near[i]:
                     r_e = mujoco.mj_ray(self.model, ego, o_e[i], d_e[i], self._ego_groups, 1, -1, gid, None)
                     if 0 <= r_e <= far:
                         dist[i], geom[i], normal[i] = np.inf, -1, 0.0
 
         datas = self._datas if rays.worker is None else [self._datas[rays.worker % len(self._datas)]]
-        egos = self._ego_data_list() if has_ego else [None] * len(self._datas)
+        egos = egos if has_ego else [None] * len(self._datas)
         egos = egos if rays.worker is None else [egos[rays.worker % len(egos)]]
         parts = len(datas) if self._pool is not None and rays.worker is None and n > 1 else 1
         bounds = np.linspace(0, n, parts + 1).astype(int)
@@ -277,6 +283,10 @@ class MujocoBackend:
                     d.mocap_quat[mid] = (1.0, 0.0, 0.0, 0.0)
                     mujoco.mj_kinematics(self.model, d)
                     datas.append(d)
+                ego = np.flatnonzero(self._is_ego)
+                centre = datas[0].geom_xpos[ego].mean(axis=0)
+                reach = np.linalg.norm(datas[0].geom_xpos[ego] - centre, axis=1) + self.model.geom_rbound[ego]
+                self._ego_sphere = (centre, float(reach.max()))  # around every ego geom, ego frame
                 self._ego_datas = datas
             return self._ego_datas
 

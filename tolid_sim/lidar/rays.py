@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections import OrderedDict
 from collections.abc import Hashable
 from dataclasses import dataclass
@@ -13,6 +14,7 @@ import numpy as np
 
 from ..scene.core import CompiledScene
 from .errors import LidarError
+from .jit import njit
 from .kernels import world_directions
 from .origins import largest_norm, world_origins
 from .poses import MocapPoser
@@ -221,39 +223,147 @@ def mirror_rays(
     """The reflected rays of the first hits (``dist``, ``geom``, ``normal``: (C, M) or flat, as
     :class:`SweepHits` holds them) that lie on a ``mirror`` geom in front of the ego (``dist`` <
     ``ego_dist``) and leave room within ``rays.max_range``; see :class:`MirrorRays`."""
-    d1 = np.asarray(dist).reshape(-1)
-    g = np.asarray(geom).reshape(-1)
-    on = (g >= 0) & mirror[np.maximum(g, 0)] & (d1 < np.asarray(ego_dist).reshape(-1))
-    idx = np.flatnonzero(on)
-    M = rays.rays_per_column
-    col = idx // M
-    d = rays.dirs_world.reshape(-1, 3)[idx].astype(np.float64)
-    n = normalise_rows(np.asarray(normal, dtype=np.float64).reshape(-1, 3)[idx])
-    dn = np.einsum("ij,ij->i", d, n)
-    n[dn > 0] *= -1.0  # n̂ faces the incoming ray
-    rise = np.abs(dn)  # d'·n̂ = −d·n̂ > 0: how fast the reflected ray leaves the surface
-    refl = normalise_rows(d + 2.0 * rise[:, None] * n)
-    if rays.origins_world is None:
-        o = np.asarray(rays.T_world_from_sensor, dtype=np.float64)[col, :3, 3]
-    else:
-        o = rays.origins_world.reshape(-1, 3)[idx]
-    r1 = d1[idx].astype(np.float64)
-    with np.errstate(divide="ignore"):
-        s = np.minimum(MIRROR_LIFT_M / rise, MIRROR_START_MAX_M)
-    lead = r1 + s
-    limit = float(rays.max_range) - lead
-    keep = (rise > 0) & (limit > 0)
-    start = o[keep] + r1[keep, None] * d[keep] + s[keep, None] * refl[keep]
-    return MirrorRays(idx[keep], col[keep], start, refl[keep], lead[keep], limit[keep])
+    per_ray = rays.origins_world is not None
+    origins = (
+        rays.origins_world.reshape(-1, 3)
+        if per_ray
+        else np.ascontiguousarray(rays.T_world_from_sensor[:, :3, 3])
+    )
+    idx, start, refl, lead, limit = _reflect(
+        np.ascontiguousarray(dist).reshape(-1),
+        np.ascontiguousarray(geom, dtype=np.int32).reshape(-1),
+        np.ascontiguousarray(normal, dtype=np.float32).reshape(-1, 3),
+        np.ascontiguousarray(ego_dist).reshape(-1),
+        mirror,
+        rays.dirs_world.reshape(-1, 3),
+        np.ascontiguousarray(origins, dtype=np.float64),
+        per_ray,
+        rays.rays_per_column,
+        float(rays.max_range),
+    )
+    return MirrorRays(idx, idx // rays.rays_per_column, start, refl, lead, limit)
 
 
-def mirror_ego_frame(rays: SweepRays, mirrored: MirrorRays) -> tuple[np.ndarray, np.ndarray]:
-    """(start (R, 3), dirs (R, 3)) float64 of the reflected rays in the ego body's frame at their
-    column's time (``T_ego_from_sensor @ T_world_from_sensor[k]^-1``: the ego is rigid to the sensor)."""
-    T = np.asarray(rays.T_world_from_sensor, dtype=np.float64)[mirrored.column]
+@njit
+def _reflect(
+    dist: np.ndarray,
+    geom: np.ndarray,
+    normal: np.ndarray,
+    ego_dist: np.ndarray,
+    mirror: np.ndarray,
+    dirs: np.ndarray,
+    origins: np.ndarray,
+    per_ray: bool,
+    M: int,
+    max_range: float,
+):  # type: ignore[no-untyped-def]
+    """(index, start, dirs, lead, limit) of :class:`MirrorRays` from flat first hits, ray directions
+    ``dirs (N, 3)`` and ``origins`` ((N, 3) per ray, or (C, 3) per column of ``M`` rays)."""
+    N = dist.shape[0]
+    n = 0
+    for r in range(N):
+        g = geom[r]
+        if g >= 0 and mirror[g] and dist[r] < ego_dist[r]:
+            n += 1
+    idx = np.empty(n, np.int64)
+    start = np.empty((n, 3))
+    refl = np.empty((n, 3))
+    lead = np.empty(n)
+    limit = np.empty(n)
+    j = 0
+    for r in range(N):
+        g = geom[r]
+        if not (g >= 0 and mirror[g] and dist[r] < ego_dist[r]):
+            continue
+        nx, ny, nz = float(normal[r, 0]), float(normal[r, 1]), float(normal[r, 2])
+        nn = math.sqrt(nx * nx + ny * ny + nz * nz)
+        if nn == 0:
+            continue
+        nx, ny, nz = nx / nn, ny / nn, nz / nn
+        dx, dy, dz = float(dirs[r, 0]), float(dirs[r, 1]), float(dirs[r, 2])
+        rise = -(dx * nx + dy * ny + dz * nz)  # d'·n̂ = −d·n̂ with n̂ facing the incoming ray
+        if rise < 0:
+            nx, ny, nz, rise = -nx, -ny, -nz, -rise
+        if rise <= 0:
+            continue
+        ex, ey, ez = dx + 2 * rise * nx, dy + 2 * rise * ny, dz + 2 * rise * nz
+        ne = math.sqrt(ex * ex + ey * ey + ez * ez)
+        ex, ey, ez = ex / ne, ey / ne, ez / ne
+        d1 = float(dist[r])
+        s = min(MIRROR_LIFT_M / rise, MIRROR_START_MAX_M)
+        if max_range - (d1 + s) <= 0:
+            continue
+        o = r if per_ray else r // M
+        idx[j] = r
+        start[j, 0] = origins[o, 0] + d1 * dx + s * ex
+        start[j, 1] = origins[o, 1] + d1 * dy + s * ey
+        start[j, 2] = origins[o, 2] + d1 * dz + s * ez
+        refl[j, 0], refl[j, 1], refl[j, 2] = ex, ey, ez
+        lead[j] = d1 + s
+        limit[j] = max_range - (d1 + s)
+        j += 1
+    return idx[:j], start[:j], refl[:j], lead[:j], limit[:j]
+
+
+def mirror_ego_candidates(
+    rays: SweepRays, mirrored: MirrorRays, reach: np.ndarray, centre_ego: np.ndarray, radius: float
+) -> np.ndarray:
+    """(R,) bool: the reflected rays that come within ``radius`` of ``centre_ego`` (3,) (a sphere
+    around the ego body, in its frame) within ``reach (R,)`` of their start; only they can meet the
+    ego."""
+    E = np.asarray(rays.T_ego_from_sensor, dtype=np.float64)
+    c_s = E[:3, :3].T @ (np.asarray(centre_ego, dtype=np.float64) - E[:3, 3])  # sensor frame
+    T = np.ascontiguousarray(rays.T_world_from_sensor, dtype=np.float64)
+    return _near_sphere(
+        mirrored.start, mirrored.dirs, np.ascontiguousarray(reach, dtype=np.float64), mirrored.column, T, c_s,
+        float(radius),
+    )  # fmt: skip
+
+
+@njit
+def _near_sphere(
+    start: np.ndarray,
+    dirs: np.ndarray,
+    reach: np.ndarray,
+    column: np.ndarray,
+    T_world_from_sensor: np.ndarray,
+    centre_sensor: np.ndarray,
+    radius: float,
+) -> np.ndarray:
+    """(R,) bool: ray i (``start``/``dirs`` world frame, up to ``reach[i]``) meets the sphere of
+    ``radius`` around ``centre_sensor`` (3,) in the frame of its column's sensor pose."""
+    out = np.zeros(start.shape[0], np.bool_)
+    r_sq = radius * radius
+    for i in range(start.shape[0]):
+        T = T_world_from_sensor[column[i]]
+        b = 0.0
+        c = 0.0
+        for k in range(3):
+            ck = (
+                T[k, 0] * centre_sensor[0] + T[k, 1] * centre_sensor[1] + T[k, 2] * centre_sensor[2] + T[k, 3]
+            )
+            o = start[i, k] - ck
+            b += o * dirs[i, k]
+            c += o * o
+        c -= r_sq
+        disc = b * b - c
+        if disc < 0:
+            continue
+        root = math.sqrt(disc)
+        out[i] = -b + root >= 0 and -b - root <= reach[i]
+    return out
+
+
+def mirror_ego_frame(
+    rays: SweepRays, mirrored: MirrorRays, which: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """(start (n, 3), dirs (n, 3)) float64 of the reflected rays ``which`` (n,) in the ego body's frame
+    at their column's time (``T_ego_from_sensor @ T_world_from_sensor[k]^-1``: the ego is rigid to the
+    sensor)."""
+    T = np.asarray(rays.T_world_from_sensor, dtype=np.float64)[mirrored.column[which]]
     R_t = np.swapaxes(T[:, :3, :3], 1, 2)  # sensor from world
-    o_s = np.einsum("rij,rj->ri", R_t, mirrored.start - T[:, :3, 3])
-    d_s = np.einsum("rij,rj->ri", R_t, mirrored.dirs)
+    o_s = np.einsum("rij,rj->ri", R_t, mirrored.start[which] - T[:, :3, 3])
+    d_s = np.einsum("rij,rj->ri", R_t, mirrored.dirs[which])
     E = np.asarray(rays.T_ego_from_sensor, dtype=np.float64)
     return o_s @ E[:3, :3].T + E[:3, 3], d_s @ E[:3, :3].T
 

@@ -211,7 +211,8 @@ def test_the_ego_blocks_reflected_beams(name: str) -> None:
 def test_without_mirrors_nothing_changes(moving: bool, monkeypatch: pytest.MonkeyPatch) -> None:
     """mirror=None: the hits of today, no mirror fields, no extra cast; with mirrors the first-hit and
     behind fields are the same arrays' values, and Embree traces the reflected beams in one call per
-    scene (static, movers, ego), MuJoCo one mj_ray per reflected beam and one for the ego."""
+    scene (static, movers, ego), MuJoCo one mj_ray per reflected beam (and one more for each that
+    passes near the ego's bounding sphere: none here)."""
     from tolid_sim.lidar import embree_backend
 
     calls = {"embree": 0, "mujoco": 0}
@@ -247,7 +248,7 @@ def test_without_mirrors_nothing_changes(moving: bool, monkeypatch: pytest.Monke
         if name == "embree":
             assert counts[1] - counts[0] == 2 + moving, counts
         else:
-            assert counts == [0, 2 * n_wet], counts
+            assert counts == [0, n_wet], counts
         # No mirror geom: every field inf / -1 / 0.
         none = b.cast_sweep(rays, np.zeros(scene.model.ngeom, bool))
         assert np.all(np.isinf(none.dist_mirror)) and np.all(none.geom_mirror == -1)
@@ -261,3 +262,101 @@ def test_bad_mirror_arrays(name: str) -> None:
     for bad in (np.zeros(3, bool), mirror_of(scene).astype(np.int8), np.zeros((1, scene.model.ngeom), bool)):
         with pytest.raises(LidarError, match="mirror must be a"):
             b.cast_sweep(rays, bad)
+
+
+@pytest.mark.skipif(not embree_available(), reason="needs embreex")
+@pytest.mark.parametrize("offsets", [False, True])
+def test_backends_agree_on_a_wet_street(offsets: bool) -> None:
+    """The street of mixed primitives (curved ones tessellated by Embree), moving cars and a moving
+    ego, its road plane a mirror: both backends find the same ghosts at the same total path (within
+    the tessellation sag of the geom met over its |cos|, plus float32 rounding)."""
+    from tolid_sim.lidar import meshes
+    from tolid_sim.lidar.testing import street_scene
+
+    street = street_scene(n_agents=6, seed=3)
+    C, M = 240, 24
+    az = np.linspace(-np.pi, np.pi, C, endpoint=False)
+    el = np.radians(np.linspace(-25.0, 3.0, M))
+    dirs = np.stack(
+        [
+            np.cos(el) * np.cos(az)[:, None],
+            np.cos(el) * np.sin(az)[:, None],
+            np.broadcast_to(np.sin(el), (C, M)),
+        ],
+        axis=-1,
+    ).astype(np.float32)
+    T_es = np.eye(4)
+    T_es[2, 3] = 2.0
+    t_col = 1.2 + 0.1 * np.arange(C) / C
+    off = np.random.default_rng(9).uniform(-0.15, 0.15, (C, M, 3)).astype(np.float32) if offsets else None
+    rays = SweepRays(
+        street.T_world_from_ego(t_col) @ T_es, dirs, az, np.zeros(M), el, np.arange(C), t_col,
+        poser_of(street), T_es, 150.0, ("wet street", offsets), origin_offset_sensor=off,
+    )  # fmt: skip
+    mirror = mirror_of(street)
+    m, e = (make_backend(name, street, threads=2).cast_sweep(rays, mirror) for name in ("mujoco", "embree"))
+    free = np.isinf(m.ego_dist) & (m.geom == e.geom)
+    assert free.mean() > 0.85
+    ghost = free & (np.isfinite(m.dist_mirror) | np.isfinite(e.dist_mirror))
+    cars = np.isin(street.geom_class[np.maximum(m.geom_mirror, 0)], [core.SIM_INDEX["car"]]) & ghost
+    assert ghost.sum() > 800 and cars.sum() > 20  # ghosts of buildings, poles, trees and moving cars
+    same = ghost & (m.geom_mirror == e.geom_mirror)
+    assert same.sum() >= 0.99 * ghost.sum()
+    err = np.abs(m.dist_mirror[same].astype(np.float64) - e.dist_mirror[same])
+    tol = meshes.sag_bound(street.model)[m.geom_mirror[same]] / np.maximum(m.cos_mirror[same], 1e-3) + 2e-4
+    assert np.median(err) < 2e-4 and np.mean(err <= tol) > 0.99
+    flat = same & (meshes.sag_bound(street.model)[np.maximum(m.geom_mirror, 0)] == 0)  # exact facets
+    assert flat.sum() > 500
+    np.testing.assert_allclose(m.cos_mirror[flat], e.cos_mirror[flat], atol=1e-4)
+    np.testing.assert_allclose(m.normal_mirror[flat], e.normal_mirror[flat], atol=1e-4)
+
+
+def test_mover_culling_keeps_every_ray_that_meets_a_sphere() -> None:
+    """Embree's culling of reflected rays against moving bodies (height band, per-column plane, then
+    the exact sphere test) keeps exactly the (ray, body) pairs of the brute-force ray-sphere test."""
+    from tolid_sim.lidar.embree_backend import _mirror_mover_rays
+
+    rng = np.random.default_rng(5)
+    R, G, U = 3000, 12, 40
+    column = np.sort(rng.integers(0, U, R))
+    pose = column.copy()  # one pose per column
+    start = np.zeros((R, 3))
+    start[:, :2] = rng.uniform(-30, 30, (R, 2))
+    dirs = rng.normal(size=(R, 3))
+    dirs[:, 2] = np.abs(dirs[:, 2]) * rng.choice([1.0, -0.2], R)  # mostly rising, a few falling
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    reach = rng.uniform(1.0, 60.0, R).astype(np.float32)
+    yaw = rng.uniform(-np.pi, np.pi, (U, G))
+    P = np.zeros((U, G, 3, 4))
+    P[..., 0, 0], P[..., 0, 1], P[..., 1, 0], P[..., 1, 1] = (
+        np.cos(yaw),
+        -np.sin(yaw),
+        np.sin(yaw),
+        np.cos(yaw),
+    )
+    P[..., 2, 2] = 1.0
+    P[..., :2, 3] = rng.uniform(-30, 30, (U, G, 2))
+    P[..., 2, 3] = rng.uniform(-1.0, 1.0, (U, G))
+    centre = rng.uniform(-1.0, 1.0, (G, 3))
+    radius = rng.uniform(0.5, 3.0, G)
+    cell = rng.uniform(-100, 100, (G, 3))
+    org, d_l, limit, ray, pair, t0 = _mirror_mover_rays(
+        start, dirs, reach, column, pose, P, centre, radius, cell
+    )
+    c_w = np.einsum("ugij,gj->ugi", P[..., :3], centre) + P[..., 3]  # (U, G, 3) world sphere centres
+    oc = start[:, None, :] - c_w[pose]  # (R, G, 3)
+    b = np.einsum("rgi,ri->rg", oc, dirs)
+    disc = b * b - (np.einsum("rgi,rgi->rg", oc, oc) - radius**2)
+    root = np.sqrt(np.maximum(disc, 0))
+    t_in = np.maximum(-b - root, 0)
+    meets = (disc >= 0) & (-b + root > 0) & (t_in < reach[:, None] - 1e-6)
+    want = set(zip(*np.nonzero(meets), strict=True))
+    got = set(zip(ray.tolist(), (pair % G).tolist(), strict=True))
+    assert len(want) > 100 and got == {(int(r), int(g)) for r, g in want}
+    np.testing.assert_allclose(t0, t_in[ray, pair % G], atol=1e-9)
+    # The clipped rays start at the sphere entry in the body frame, shifted into the body's cell.
+    R_b = P[pose[ray], pair % G, :, :3]
+    entry = start[ray] + t0[:, None] * dirs[ray] - P[pose[ray], pair % G, :, 3]
+    want_org = np.einsum("nji,nj->ni", R_b, entry) - centre[pair % G] + cell[pair % G]
+    np.testing.assert_allclose(org, want_org, atol=1e-4)
+    np.testing.assert_allclose(d_l, np.einsum("nji,nj->ni", R_b, dirs[ray]), atol=1e-6)
