@@ -7,12 +7,13 @@ one train and one val scene of a small urban recipe, one frame each, cameras ren
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 from pathlib import Path
 
 import pytest
 
-from tolid.study.study import STUDY_PRESETS, run_study
+from tolid.study.study import STUDY_PRESETS, VAL_SEED_OFFSET, _generate_split, _scaled_rigs, run_study
 from tolid_sim.errors import UserError
 from tolid_sim.testing import write_small_recipe
 
@@ -78,3 +79,63 @@ def test_minimal_study_writes_complete_report(tmp_path: Path):
     cloud.write_bytes(cloud.read_bytes()[:-7])
     with pytest.raises(UserError, match=r"val/semantickitti fails verify .*pcd\.bin"):
         run_study(s, out, None)
+
+
+def _digests(root: Path) -> dict[str, str]:
+    return {str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(root.rglob("*")) if p.is_file()}  # fmt: skip
+
+
+def test_minimal_study_under_two_conditions(tmp_path: Path):
+    """The simulator's study with ``--condition fog:1 --condition snow:2``: the val split is also captured
+    under each (verified), every probe is scored by Robo3D's CE and RR against random-init, and the clean
+    val corpus is the one a study without conditions generates (every file byte for byte but the manifest,
+    which lists the corpora generated alongside)."""
+    tiny = STUDY_PRESETS["tiny"]
+    s = dataclasses.replace(
+        tiny, rigs=("nuscenes",), scene=str(write_small_recipe(tmp_path)), train_scenes=1, val_scenes=1,
+        frames=2, workers=1, camera_scale=0.1, teachers=("random",), conditions=("fog:1", "snow:2"),
+        pretrain_overrides=(*tiny.pretrain_overrides, "max_steps=2"), probe_overrides=("epochs=2",),
+        probe_seeds=2,
+    )  # fmt: skip
+    out = tmp_path / "study"
+    result = run_study(s, out, "tolid study (test)")
+    record = json.loads((out / "results.json").read_text())
+    assert sorted(record["verify"]) == [
+        "train/nuscenes",
+        "val/nuscenes",
+        "val/nuscenes-fog-1",
+        "val/nuscenes-snow-2",
+    ]
+    for name, cond in (("nuscenes-fog-1", "fog"), ("nuscenes-snow-2", "snow")):
+        manifest = json.loads((out / "corpora" / "val" / name / "manifest.json").read_text())
+        assert manifest["complete"] and [c["name"] for c in manifest["conditions"]] == [cond]
+        assert record["verify"][f"val/{name}"]["counts"]["samples"] == 2
+    assert not (out / "corpora" / "train" / "nuscenes-fog-1").exists()  # train stays clean
+    rob = record["robustness"]
+    row = "pretrained (all, random teacher)"
+    assert rob["columns"] == ["clean", "fog-1", "snow-2"]
+    assert rob["ce"]["random-init"] == {"nuscenes": {"fog": 1.0, "snow": 1.0}}
+    assert rob["mce"]["random-init"] == {"nuscenes": 1.0}
+    for name in ("random-init", row):
+        m = rob["miou"][name]["nuscenes"]
+        assert m["clean"] == result.miou[name]["nuscenes"]["nuscenes"]
+        assert 0 < m["fog-1"] <= 1 and 0 < m["snow-2"] <= 1
+        assert rob["rr"][name]["nuscenes"]["snow"] == pytest.approx(m["snow-2"] / m["clean"])
+    report = (out / "report.md").read_text()
+    assert "## Robustness under adverse conditions (Robo3D)" in report
+    assert f"| {row} | " in report
+    assert "| backbone | clean mIoU | fog CE | fog RR | snow CE | snow RR |" in report
+    assert "The random-teacher row distils an untrained ViT" in report
+    assert "| val/nuscenes-fog-1 | 2 |" in report
+    # the clean val corpus is what the clean study generates; the conditioned sweeps are not the clean ones
+    clean = dataclasses.replace(s, conditions=())
+    _generate_split(_scaled_rigs(clean, tmp_path / "clean"), tmp_path / "clean" / "val", VAL_SEED_OFFSET, 1)
+    a, b = _digests(tmp_path / "clean" / "val" / "nuscenes"), _digests(out / "corpora" / "val" / "nuscenes")
+    assert set(a) == set(b) and len(a) > 10
+    assert [k for k in a if a[k] != b[k]] == ["manifest.json"]
+    clean_sweeps = [a[k] for k in sorted(a) if k.startswith("samples/LIDAR_TOP/")]
+    for name in ("nuscenes-fog-1", "nuscenes-snow-2"):  # file names hold the rig name: compare in order
+        c = _digests(out / "corpora" / "val" / name)
+        sweeps = [c[k] for k in sorted(c) if k.startswith("samples/LIDAR_TOP/")]
+        assert len(sweeps) == len(clean_sweeps) == 2 and set(sweeps).isdisjoint(clean_sweeps), name
