@@ -43,7 +43,11 @@ def make_backend(name: str | None, compiled_scene: CompiledScene, threads: int |
     hit in one scene of all triangles and re-traces the opaque scene only for the rays (~2 % on
     ``urban``) whose first hit is transmissive (a sweep's casts about 10 % dearer than without glass,
     and the opaque scene a second BVH in memory), ``mujoco`` casts every column twice; per-ray origin
-    offsets cost ``embree`` nothing measurable.
+    offsets cost ``embree`` nothing measurable. Mirror geoms (``cast_sweep(rays, mirror)``: a wet road)
+    make both cast the reflected rays of the first hits on them (``SweepHits.*_mirror``): ``embree`` in
+    one trace per scene (static, movers, ego), ``mujoco`` one ``mj_ray`` each; on ``urban`` (seed 0) with
+    the ``semantickitti`` LiDAR and the road geoms as mirrors (42 % of the rays end on the road) a
+    sweep's casts cost ``embree`` 1.6x and ``mujoco`` 1.1x those without mirrors (one thread, CPU time).
     Unknown names raise :class:`BackendUnavailable` (a :class:`~tolid_sim.errors.UserError`)."""
     name = default_backend() if name is None else str(name).strip().lower()
     threads = default_threads() if threads is None else int(threads)

@@ -360,3 +360,24 @@ def test_mover_culling_keeps_every_ray_that_meets_a_sphere() -> None:
     want_org = np.einsum("nji,nj->ni", R_b, entry) - centre[pair % G] + cell[pair % G]
     np.testing.assert_allclose(org, want_org, atol=1e-4)
     np.testing.assert_allclose(d_l, np.einsum("nji,nj->ni", R_b, dirs[ray]), atol=1e-6)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_chunks_cast_like_the_whole_sweep(name: str) -> None:
+    """A sweep cast in column chunks by worker threads (as ``simulate_sweep`` does) has the mirror
+    fields of the sweep cast at once: chunks pose the movers and the ego by their own columns."""
+    scene = ground_scene(True)
+    rays = sweep_rays(scene)
+    b = make_backend(name, scene, threads=2)
+    whole = b.cast_sweep(rays, mirror_of(scene))
+    ego = b.ego_distances(rays)
+    parts = []
+    for i, (a, c) in enumerate(((0, 24), (24, 48))):
+        chunk = dataclasses.replace(
+            rays, T_world_from_sensor=rays.T_world_from_sensor[a:c], dirs_sensor=rays.dirs_sensor[a:c],
+            column_azimuth=rays.column_azimuth[a:c], columns=(a, c), ego_dist=ego[a:c], worker=i,
+        )  # fmt: skip
+        parts.append(b.cast_sweep(chunk, mirror_of(scene)))
+    assert np.isfinite(whole.dist_mirror[:24]).sum() > 20 and np.isfinite(whole.dist_mirror[24:]).sum() > 20
+    for f in ("dist_mirror", "geom_mirror", "normal_mirror", "cos_mirror"):
+        np.testing.assert_array_equal(np.concatenate([getattr(p, f) for p in parts]), getattr(whole, f))
