@@ -284,9 +284,9 @@ class MujocoBackend:
                     mujoco.mj_kinematics(self.model, d)
                     datas.append(d)
                 ego = np.flatnonzero(self._is_ego)
-                centre = datas[0].geom_xpos[ego].mean(axis=0)
+                centre = datas[0].geom_xpos[ego].mean(axis=0) if ego.size else np.zeros(3)
                 reach = np.linalg.norm(datas[0].geom_xpos[ego] - centre, axis=1) + self.model.geom_rbound[ego]
-                self._ego_sphere = (centre, float(reach.max()))  # around every ego geom, ego frame
+                self._ego_sphere = (centre, float(reach.max(initial=0.0)))  # around every ego geom, ego frame
                 self._ego_datas = datas
             return self._ego_datas
 
