@@ -293,16 +293,24 @@ def _conditioned_names(rigs: list[str], refs: list[Any]) -> dict[str, list[str]]
 def _generate_split(
     s: StudySettings, out: Path, seed: int, scenes: int, conditions: Conditions = CLEAN_ONLY
 ) -> dict[str, Any]:
+    """Generate a split into ``out``: one job for the captures of ``conditions`` that are not complete yet
+    (a capture is complete when every rig's corpus under it is), so conditions added to a finished study
+    are generated without touching its clean corpora. Either way every corpus of a rig shares the rig's
+    random stream (:func:`tolid_sim.generate.make_job`): the same scenes, trajectories and clean draws."""
     from tolid_sim.generate import generate, make_job
+    from tolid_sim.spec import load_rig
 
-    extra = {} if conditions == CLEAN_ONLY else {"conditions": conditions}
+    bases = [load_rig(r) for r in s.rigs]
+    missing = tuple(
+        c for c in conditions if not all(_complete(out / b.with_conditions(list(c)).name) for b in bases)
+    )
+    if not missing:
+        return {"skipped": True}
+    extra = {} if missing == CLEAN_ONLY else {"conditions": missing}
     job = make_job(
         list(s.rigs), s.scene, scenes, s.frames, seed, "nuscenes", keyframe_every=1, frame_rate=s.frame_rate,
         **extra,
     )  # fmt: skip
-    done = all(_complete(out / r.name) for r in job.rig_specs())
-    if done:
-        return {"skipped": True}
     return generate(job, out, workers=s.workers, progress=sys.stderr.isatty())
 
 

@@ -13,7 +13,14 @@ from pathlib import Path
 
 import pytest
 
-from tolid.study.study import STUDY_PRESETS, VAL_SEED_OFFSET, _generate_split, _scaled_rigs, run_study
+from tolid.study.study import (
+    STUDY_PRESETS,
+    VAL_SEED_OFFSET,
+    _generate_split,
+    _scaled_rigs,
+    condition_levels,
+    run_study,
+)
 from tolid_sim.errors import UserError
 from tolid_sim.testing import write_small_recipe
 
@@ -134,6 +141,14 @@ def test_minimal_study_under_two_conditions(tmp_path: Path):
     a, b = _digests(tmp_path / "clean" / "val" / "nuscenes"), _digests(out / "corpora" / "val" / "nuscenes")
     assert set(a) == set(b) and len(a) > 10
     assert [k for k in a if a[k] != b[k]] == ["manifest.json"]
+    # conditions added to a finished clean split: only the conditioned corpora are generated (the clean one
+    # untouched), the same as those generated together with the clean one
+    again = _generate_split(_scaled_rigs(s, tmp_path / "clean"), tmp_path / "clean" / "val", VAL_SEED_OFFSET,
+                            1, ((), *((ref,) for ref in condition_levels(s))))  # fmt: skip
+    assert "skipped" not in again and _digests(tmp_path / "clean" / "val" / "nuscenes") == a
+    for name in ("nuscenes-fog-1", "nuscenes-snow-2"):
+        c, d = _digests(tmp_path / "clean" / "val" / name), _digests(out / "corpora" / "val" / name)
+        assert set(c) == set(d) and [k for k in c if c[k] != d[k]] == ["manifest.json"], name
     clean_sweeps = [a[k] for k in sorted(a) if k.startswith("samples/LIDAR_TOP/")]
     for name in ("nuscenes-fog-1", "nuscenes-snow-2"):  # file names hold the rig name: compare in order
         c = _digests(out / "corpora" / "val" / name)
