@@ -260,3 +260,24 @@ def test_condition_given_twice_and_not_applicable(tmp_path: Path) -> None:
             tmp_path / "s", make_corpora=analytic_corpora,
         )  # fmt: skip
     assert not (tmp_path / "s").exists()
+
+
+def test_cli_passes_conditions_and_disk_estimate_counts_them(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    seen: list[StudySettings] = []
+
+    def fake_run_study(s: StudySettings, out: Path, command: str | None = None) -> Any:
+        seen.append(s)
+        raise UserError("stop here")
+
+    monkeypatch.setattr(study_mod, "run_study", fake_run_study)
+    argv = ["study", "--out", str(tmp_path / "s"), "--condition", "fog:1,2,3", "--condition", "snow:2"]
+    expect_clean_error(main, argv, "stop here")
+    assert seen[0].conditions == ("fog:1,2,3", "snow:2")
+    # the val split is captured once clean and once per condition-severity: 4 more val splits
+    s = _settings(train_scenes=3, val_scenes=2)
+    clean = study_mod.study_disk_bytes(s)
+    per_scene = (clean - 200 * 2**20) / (3 + 2)  # 200 MiB for the runs
+    with_conditions = dataclasses.replace(s, conditions=("fog:1,2,3", "snow:2"))
+    assert study_mod.study_disk_bytes(with_conditions) - clean == pytest.approx(4 * 2 * per_scene)
