@@ -162,7 +162,13 @@ class Robustness:
         return {r: {c: v[a, j].tolist() for j, c in enumerate(names)} for a, r in enumerate(self.rigs)}
 
     def to_dict(self) -> dict[str, Any]:
-        """The ``robustness`` entry of ``results.json`` (schema in :mod:`tolid.study.report`)."""
+        """The ``robustness`` entry of ``results.json`` (fractions, CE 1.0 = 100 %; NaN where undefined):
+
+        ``baseline``, ``conditions`` ``{name: [severities]}``, ``columns`` ``["clean", "fog-1", ...]``,
+        ``val_scenes``, ``bootstrap_draws``; then per backbone and rig: ``miou[b][rig][column]``,
+        ``ce[b][rig][condition]``, ``rr[b][rig][condition]``, ``mce[b][rig]``, ``mrr[b][rig]``, each also
+        as ``<key>_intervals`` (``[lo, hi]``, 95 % paired scene bootstrap) and ``<key>_per_probe_seed``
+        (one value per probe seed, against the baseline's probe of the same seed)."""
         conds = list(self.levels)
         rec: dict[str, Any] = {
             "baseline": self.baseline,
