@@ -13,7 +13,7 @@ import numpy as np
 
 from .jit import njit
 from .realism import NOISE_CONSTANT, RealismModel, intensity_and_keep_one, range_noise_factor, received_power
-from .weather import AIR_REFRACTIVE_INDEX, fresnel_reflectance
+from .weather import AIR_REFRACTIVE_INDEX, flake_step, fresnel_reflectance
 
 _TOL = 1e-6  # rad, slack of the angular culling tests
 
@@ -256,8 +256,9 @@ class ConditionInputs(NamedTuple):
         fog_alpha: α, the fog's extinction (1/m): every other echo's power times exp(−2α·d).
         fog_step: range step (m) of the fog table; ``fog_r_peak``/``fog_p_peak`` (T,) float64 its soft-target
             echo (range, power) for a hard hit at R0 = i·step (:func:`.weather.fog_table`); (0,): no fog.
-        flake_r, flake_w, flake_t: (B, K) float32 flakes along each beam, nearest first (range m, echo
-            weight, transmission past them; :func:`.weather.draw_flakes`); (0, 0): no snow.
+        flake_u: (B, 2, K) float32 uniforms of the flakes along each beam, nearest first, with
+            ``flake_range_cube`` and ``flake_share_scale`` (:class:`.weather.FlakeDraw`); (0, 2, 0): no
+            snow. The kernel walks a beam's flakes only as far as its nearest hit.
         snow_tail: mean occluded share per metre of the flakes beyond the K-th
             (:func:`.weather.snow_tail_extinction`).
         geom_wet: (G + 2,) float64 covered share f of each geom (``wet_ground``); (0,): dry.
@@ -274,9 +275,9 @@ class ConditionInputs(NamedTuple):
     fog_step: float
     fog_r_peak: np.ndarray
     fog_p_peak: np.ndarray
-    flake_r: np.ndarray
-    flake_w: np.ndarray
-    flake_t: np.ndarray
+    flake_u: np.ndarray
+    flake_range_cube: float
+    flake_share_scale: float
     snow_tail: float
     geom_wet: np.ndarray
     water_index: float
@@ -289,10 +290,10 @@ class ConditionInputs(NamedTuple):
 
 def no_conditions() -> ConditionInputs:
     """Every condition off (empty arrays of the types :func:`sweep_returns_conditions` compiles for)."""
-    f64, f32 = np.empty(0, np.float64), np.empty((0, 0), np.float32)
+    f64 = np.empty(0, np.float64)
     return ConditionInputs(
-        np.empty(0, np.bool_), 0.0, 1.0, f64, f64, f32, f32, f32, 0.0, f64, 1.0, f64, np.empty(0, np.int32),
-        np.empty(0, np.float32), -1, -1,
+        np.empty(0, np.bool_), 0.0, 1.0, f64, f64, np.empty((0, 2, 0), np.float32), 1.0, 1.0, 0.0, f64, 1.0,
+        f64, np.empty(0, np.int32), np.empty(0, np.float32), -1, -1,
     )  # fmt: skip
 
 
@@ -339,11 +340,11 @@ def _condition_candidates(
 
     In order: a wet geom's echo keeps (1 − f) + f·(1 − R(θ))² of its power and each sub-ray on it adds a
     mirror ghost of share (f·R(θ))²/S at its mirrored path's length; a candidate behind flakes keeps the
-    share they pass (of the flakes nearer than both it and R0; beyond the K-th flake, their mean
-    transmission exp(−``snow_tail``·Δr)), and the flakes nearer than the beam's nearest candidate R0
-    (else ``range_max``) are candidates; every echo so far is attenuated by exp(−2α·d); the fog's
-    soft-target echo for R0 is added (its power already holds the extinction). Candidates left with no
-    power (behind a flake that fills the footprint, flakes inside the receiver's blind zone) are removed."""
+    share they pass (the flakes nearer than the beam's nearest candidate R0, else ``range_max``; beyond
+    the K-th flake, their mean transmission exp(−``snow_tail``·Δr)), and those flakes are candidates;
+    every echo so far is attenuated by exp(−2α·d); the fog's soft-target echo for R0 is added (its
+    power already holds the extinction). Candidates left with no power (behind a flake that fills the
+    footprint, flakes inside the receiver's blind zone) are removed."""
     r0 = cd[0] if n > 0 else range_max
     wet = cond.geom_wet
     if wet.shape[0] > 0:
@@ -368,22 +369,26 @@ def _condition_candidates(
                 cd[n], cw[n], cg[n] = dm, (f * rf) * (f * rf) / S, gm
                 cc[n], cs[n] = float(cond.cos_m[w]), SURFACE_GHOST
                 n += 1
-    if cond.flake_r.shape[0] > 0:
-        K = cond.flake_r.shape[1]
-        for i in range(n):
-            k, reach = 0, min(cd[i], r0)
-            while k < K and cond.flake_r[b, k] < reach:
-                k += 1
-            if k > 0:
-                cw[i] *= cond.flake_t[b, k - 1]
-            if k == K:  # past the sampled flakes: their mean transmission
-                cw[i] *= math.exp(-cond.snow_tail * (reach - cond.flake_r[b, K - 1]))
-        for k in range(K):
-            r = float(cond.flake_r[b, k])
+    if cond.flake_u.shape[0] > 0:
+        # the flakes nearer than R0: each an echo; every candidate (all at R0 or beyond) keeps what they pass
+        K = cond.flake_u.shape[2]
+        e, trans, r, n_hard = 0.0, 1.0, 0.0, n
+        k = 0
+        while k < K:
+            e, r, share, echo = flake_step(
+                float(cond.flake_u[b, 0, k]), float(cond.flake_u[b, 1, k]), e, cond.flake_range_cube,
+                cond.flake_share_scale,
+            )  # fmt: skip
             if not r < r0:
                 break
-            cd[n], cw[n], cg[n], cc[n], cs[n] = r, cond.flake_w[b, k], cond.snow_geom, 1.0, SURFACE_AIRBORNE
+            cd[n], cw[n], cg[n], cc[n], cs[n] = r, echo * trans, cond.snow_geom, 1.0, SURFACE_AIRBORNE
             n += 1
+            trans *= 1.0 - share
+            k += 1
+        if k == K:  # past the sampled flakes: their mean transmission
+            trans *= math.exp(-cond.snow_tail * (r0 - r))
+        for i in range(n_hard):
+            cw[i] *= trans
     if cond.fog_r_peak.shape[0] > 0:
         two_alpha = 2.0 * cond.fog_alpha
         for i in range(n):
@@ -519,10 +524,10 @@ def _sweep_returns_core(
     # candidates: 2 per sub-ray, a mirror ghost per sub-ray, the flakes and the fog's echo
     has_dead = cond.beam_dead.shape[0] > 0
     use_fog = cond.fog_r_peak.shape[0] > 0
-    use_snow = cond.flake_r.shape[0] > 0
+    use_snow = cond.flake_u.shape[0] > 0
     use_wet = cond.geom_wet.shape[0] > 0
     conditioned = use_fog or use_snow or use_wet
-    cap = MAX_ECHO_CANDIDATES + MAX_ECHO_CANDIDATES // 2 + cond.flake_r.shape[1] + 1
+    cap = MAX_ECHO_CANDIDATES + MAX_ECHO_CANDIDATES // 2 + cond.flake_u.shape[2] + 1
     cd = np.empty(cap, np.float64)
     cw = np.empty(cap, np.float64)
     cc = np.empty(cap, np.float64)

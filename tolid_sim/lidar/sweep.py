@@ -425,7 +425,7 @@ class _SweepConditions:
     beam_dead: np.ndarray | None  # (C·J,) bool dead lasers, or None
     fog_alpha: float
     fog: weather.FogTable | None
-    flakes: tuple[np.ndarray, np.ndarray, np.ndarray] | None  # (C·J, K) float32 range, weight, transmission
+    flakes: weather.FlakeDraw | None  # the flakes' uniforms (C·J, 2, K)
     snow_tail: float  # mean occluded share per metre beyond the sampled flakes
     geom_wet: np.ndarray | None  # (G + 2,) float64 covered share
     water_index: float
@@ -440,7 +440,9 @@ class _SweepConditions:
         """The :class:`.kernels.ConditionInputs` of beams [b0, b1) (a chunk) with its ``hits``."""
         none = kernels.NO_CONDITIONS
         dead = none.beam_dead if self.beam_dead is None else self.beam_dead[b0:b1]
-        fr, fw, ft = (none.flake_r,) * 3 if self.flakes is None else (f[b0:b1] for f in self.flakes)
+        fu, cube, scale = none.flake_u, 1.0, 1.0
+        if self.flakes is not None:
+            fu, cube, scale = self.flakes.u[b0:b1], self.flakes.range_cube, self.flakes.share_scale
         dist_m, geom_m, cos_m = none.dist_m, none.geom_m, none.cos_m
         if self.mirror is not None:
             dist_m = np.ascontiguousarray(hits.dist_mirror, dtype=np.float64).reshape(-1)
@@ -452,9 +454,9 @@ class _SweepConditions:
             float(self.fog.step) if self.fog is not None else 1.0,
             none.fog_r_peak if self.fog is None else self.fog.r_peak,
             none.fog_p_peak if self.fog is None else self.fog.p_peak,
-            fr,
-            fw,
-            ft,
+            fu,
+            float(cube),
+            float(scale),
             float(self.snow_tail),
             none.geom_wet if self.geom_wet is None else self.geom_wet,
             float(self.water_index),
@@ -520,7 +522,7 @@ def _sweep_conditions(
             None if div is None else div.horizontal_mrad, None if div is None else div.vertical_mrad
         )
         assert condition_rng is not None
-        flakes = weather.draw_flakes(C * J, p, theta, condition_rng)
+        flakes = weather.flake_draw(C * J, p, theta, condition_rng)
         snow_tail = weather.snow_tail_extinction(p)
     geom_wet = mirror = None
     water_index = 1.33

@@ -64,10 +64,12 @@ ROBO3D_BEAM_DIVERGENCE_RAD = 0.003
 """Full beam divergence used when the spec gives none (Robo3D ``snow/simulation.py``, beam_divergence)."""
 SNOW_OVERLAP_START_M, SNOW_OVERLAP_FULL_M = 0.9, 1.0
 """Receiver overlap for flake echoes: Hahner's ParameterSet defaults r_1 / r_2 (``fog_simulation.py``)."""
-FLAKES_PER_BEAM = 16
-"""The nearest this many flakes of each beam are sampled (as far as ~18 m in light, ~37 m in heavy snow
-for a 3 mrad beam); farther ones each occlude ~0.01-0.04 % of the footprint on average, too little to
-echo, and enter by their mean transmission (:func:`snow_tail_extinction`)."""
+FLAKES_PER_BEAM = 8
+"""The nearest this many flakes of each beam are sampled (for a 3 mrad beam as far as ~14 m in light,
+~29 m in heavy snow, the registry's severities); a flake there occludes on average ~4e-4 (light) to
+~1.2e-3 (heavy) of the footprint and echoes ~1.5e-6 of a white target at 1 m, 30 times below the
+presets' SNR thresholds (semantickitti 3.96e-5), so farther flakes enter only by their mean
+transmission (:func:`snow_tail_extinction`)."""
 GROUND_CLASSES = ("road", "lane_marking", "parking", "sidewalk", "curb", "other_ground")
 """Sim classes a water film covers (``wet_ground``)."""
 FOG_TABLE_STEP_M = 0.01
@@ -209,26 +211,70 @@ def footprint_divergence(horizontal_mrad: float | None, vertical_mrad: float | N
     return math.sqrt(horizontal_mrad * vertical_mrad) * 1e-3
 
 
+class FlakeDraw(NamedTuple):
+    """The flakes of a sweep's B beams before the sweep kernel walks them: ``u (B, 2, K)`` float32
+    uniforms (the range and the diameter of flake i of beam b: ``u[b, 0, i]``, ``u[b, 1, i]``), and the
+    constants that map them (:func:`flake_step`)."""
+
+    u: np.ndarray
+    range_cube: float
+    share_scale: float
+
+
+def flake_draw(
+    n_beams: int, params: dict[str, float], divergence_rad: float, rng: np.random.Generator,
+    k: int = FLAKES_PER_BEAM,
+) -> FlakeDraw:  # fmt: skip
+    """Draw the flakes of ``n_beams`` beams: one (B, 2, k) float32 block of uniforms from ``rng``. Flake i
+    of a beam lies at the i-th arrival "time" E_i of a unit Poisson process (cumulated exponentials)
+    mapped to range by inverting the expected count n·π·(θ/2)²·r³/3 (``range_cube`` = 3 / (n·π·(θ/2)²)),
+    its diameter exponential of mean 1/Λ (``share_scale`` = 1 / (2Λ·θ/2), so share = (scale·Λ·D / r)²)."""
+    n, lam = snow_number_density(params)
+    half = 0.5 * divergence_rad
+    u = rng.random((n_beams, 2, k), dtype=np.float32)
+    return FlakeDraw(u, 3.0 / (n * math.pi * half * half), 0.5 / (lam * half))
+
+
+@njit
+def flake_step(  # type: ignore[no-untyped-def]
+    u_range: float, u_size: float, e: float, range_cube: float, share_scale: float
+):
+    """The next flake after Poisson "time" ``e``: (its time, range r (m), occluded share
+    min(1, (D/2)² / (r·θ/2)²), echo share ξ(r)·share), from its two uniforms."""
+    e = e - math.log1p(-u_range)
+    r = (range_cube * e) ** (1.0 / 3.0)
+    x = share_scale * -math.log1p(-u_size) / r if r > 0.0 else np.inf
+    share = min(1.0, x * x)
+    xi = min(max((r - SNOW_OVERLAP_START_M) / (SNOW_OVERLAP_FULL_M - SNOW_OVERLAP_START_M), 0.0), 1.0)
+    return e, r, share, share * xi
+
+
+@njit
+def _walk_flakes(u: np.ndarray, range_cube: float, share_scale: float):  # type: ignore[no-untyped-def]
+    B, K = u.shape[0], u.shape[2]
+    r_out = np.empty((B, K))
+    w_out = np.empty((B, K))
+    t_out = np.empty((B, K))
+    for b in range(B):
+        e, trans = 0.0, 1.0
+        for i in range(K):
+            e, r, share, echo = flake_step(float(u[b, 0, i]), float(u[b, 1, i]), e, range_cube, share_scale)
+            r_out[b, i], w_out[b, i] = r, echo * trans
+            trans *= 1.0 - share
+            t_out[b, i] = trans
+    return r_out, w_out, t_out
+
+
 def draw_flakes(
     n_beams: int, params: dict[str, float], divergence_rad: float, rng: np.random.Generator,
     k: int = FLAKES_PER_BEAM,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
-    """The nearest ``k`` flakes of each of ``n_beams`` beams: (range (B, k) float32 m, ascending; echo
-    weight (B, k) float32: share·ξ(r)·(share left by nearer flakes), in units of a full beam, to be
-    multiplied by :data:`SNOW_REFLECTIVITY`; transmission (B, k) float32: the share of the beam that passes
-    flakes 0..i). Arrival "times" of a unit Poisson process (cumulated exponentials E) map to ranges by
-    inverting the expected count n·π·(θ/2)²·r³/3; diameters are exponential of mean 1/Λ. Draws
-    2·B·k numbers from ``rng`` (ranges, then diameters)."""
-    n, lam = snow_number_density(params)
-    half = 0.5 * divergence_rad
-    e = np.cumsum(rng.standard_exponential((n_beams, k)), axis=1)
-    r = np.cbrt(3.0 * e / (n * math.pi * half * half))
-    d = rng.standard_exponential((n_beams, k)) / lam
-    share = np.minimum(1.0, (0.5 * d) ** 2 / (r * half) ** 2)
-    trans = np.cumprod(1.0 - share, axis=1)
-    before = np.concatenate([np.ones((n_beams, 1)), trans[:, :-1]], axis=1)
-    w = share * before * overlap(r, SNOW_OVERLAP_START_M, SNOW_OVERLAP_FULL_M)
-    return r.astype(np.float32), w.astype(np.float32), trans.astype(np.float32)
+    """The nearest ``k`` flakes of each of ``n_beams`` beams, as the sweep kernel sees them from the same
+    draw (:func:`flake_draw`): (range (B, k) m, ascending; echo weight (B, k): share·ξ(r)·(share left by
+    nearer flakes), in units of a full beam, times :data:`SNOW_REFLECTIVITY` for the power; transmission
+    (B, k): the share of the beam that passes flakes 0..i), float64."""
+    d = flake_draw(n_beams, params, divergence_rad, rng, k)
+    return _walk_flakes(d.u, d.range_cube, d.share_scale)
 
 
 def snow_tail_extinction(params: dict[str, float]) -> float:

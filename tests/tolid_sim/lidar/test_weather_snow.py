@@ -33,10 +33,10 @@ def test_flake_count_per_beam_matches_the_number_density(severity: int) -> None:
     n, _ = weather.snow_number_density(p)
     R = (9.0 / (n * math.pi * (THETA / 2) ** 2)) ** (1 / 3)
     assert weather.expected_flakes(p, THETA, R) == pytest.approx(3.0)
-    r, w, t = weather.draw_flakes(20000, p, THETA, np.random.default_rng(severity))
+    r, w, t = weather.draw_flakes(20000, p, THETA, np.random.default_rng(severity), k=16)
     assert (np.diff(r, axis=1) >= 0).all() and (w >= 0).all() and (np.diff(t, axis=1) <= 0).all()
     counts = (r < R).sum(axis=1)
-    assert counts.max() < weather.FLAKES_PER_BEAM
+    assert counts.max() < 16
     assert abs(counts.mean() - 3.0) < 4 * math.sqrt(3.0 / 20000)
     assert counts.var() == pytest.approx(3.0, rel=0.05)
 
@@ -49,9 +49,9 @@ def test_heavier_snow_occludes_more() -> None:
     trans = []
     for sev in (1, 2, 3):
         p = CONDITIONS["snow"].params[sev - 1]
-        r, _, t = weather.draw_flakes(60000, p, THETA, np.random.default_rng(sev))
+        r, _, t = weather.draw_flakes(60000, p, THETA, np.random.default_rng(sev), k=16)
         k = (r < 10.0).sum(axis=1)
-        assert k.max() < weather.FLAKES_PER_BEAM
+        assert k.max() < 16
         t10 = np.where(k > 0, t[np.arange(len(k)), np.maximum(k - 1, 0)], 1.0)
         trans.append((t10.mean(), t10.std() / math.sqrt(len(t10))))
         assert t10.mean() == pytest.approx(math.exp(-weather.snow_tail_extinction(p) * 10.0), abs=0.002)
@@ -77,9 +77,9 @@ def _lidar(**kw: object):  # type: ignore[no-untyped-def]
 def test_wall_echo_keeps_the_share_the_flakes_pass(severity: int) -> None:
     """A wall 40 m ahead, calibrated intensity (100·w·ρ·|cos θ|): where the wall is still the strongest
     echo its intensity is the clean one times the transmission of the flakes in front of it (the same
-    flakes, redrawn from the same generator; beyond the 16th, the mean transmission), to 1e-5, unless a
-    flake within the echo separation joins its pulse (then more); elsewhere
-    a flake near the sensor outshone it: class weather, instance 0, geom -1, surface airborne, at a
+    flakes, redrawn from the same generator; beyond the last sampled one, the mean transmission), to
+    1e-5, unless a flake within the echo separation joins its pulse (then more); elsewhere a flake near
+    the sensor outshone it: class weather, instance 0, geom -1, surface airborne, at a
     flake's range."""
     compiled = _wall_scene()
     lidar = _lidar()
