@@ -2,6 +2,15 @@
 dozens of small numpy passes, and each releases the GIL, so the per-thread chunks of a sweep run in
 parallel. Every function is deterministic: the same inputs give the same bytes, whatever the thread
 count.
+
+Echoes under adverse conditions (:mod:`.weather` for the physics and its sources): the clean sweep calls
+:func:`sweep_returns`, which is :func:`sweep_returns_conditions` with every condition off
+(:data:`NO_CONDITIONS`), so its per-beam fast path and arithmetic are those of the clean kernel. With a
+condition on, the beams it touches take the general echo path, where :func:`_condition_candidates`
+rescales the surface candidates (wet road: (1 − f) + f·(1 − R(θ))²; flakes in front: the share they
+pass; fog: exp(−2α·d)) and adds its own (mirror ghosts, ``SURFACE_GHOST``; flakes and the fog's
+soft-target echo, ``SURFACE_AIRBORNE``, on two pseudo geoms appended to the geom tables), which are then
+merged, ranked, range-gated and dropped like any other echo; dead lasers return nothing.
 """
 
 from __future__ import annotations

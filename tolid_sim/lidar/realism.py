@@ -37,6 +37,11 @@ incidence angle, a the atmospheric attenuation (1/m), w the share of the beam's 
   1 / (1 + (threshold / SNR)^(1/softness)) (SNR 0 gives exactly 0). :func:`detection_range` inverts it
   for a datasheet's "range at reflectivity" figure, :func:`snr_threshold_for` fits the threshold to one.
 
+Adverse conditions change only the echoes' weights w and add echoes (:mod:`.weather`, :mod:`.kernels`):
+fog multiplies w by exp(−2α·d) on top of the clear-air a (so a calibrated sensor, which compensates range
+for clear air only, reads a fogged target darker, as Hahner et al. ICCV 2021 scale intensities), a wet
+road by (1 − f) + f·(1 − R(θ))², flakes by the share they pass; the formulas above are unchanged.
+
 The presets' attenuation is clear-air extinction from Kim's model (Kim, McArthur & Korevaar, "Comparison
 of laser beam propagation at 785 nm and 1550 nm in fog and haze for optical wireless communications",
 Proc. SPIE 4214, 2001): σ(λ) = (3.91 / V)·(λ / 550 nm)^(−q), q = 1.3 for a visibility V of 6-50 km

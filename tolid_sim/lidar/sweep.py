@@ -25,6 +25,17 @@ Scale and threads. No per-ray Python objects: the per-ray work outside the ray c
 loops (:mod:`.kernels`) that release the GIL. With a backend of several threads the columns are split
 into BLOCK-aligned chunks cast and post-processed in parallel; random numbers are drawn for the whole
 sweep first, so the result is identical for any thread count.
+
+Adverse conditions (``conditions``, :mod:`tolid_sim.conditions`; physics in :mod:`.weather`): ``fog``
+(extinction of every echo and the fog's own backscatter echo, class ``weather``), ``snow`` (flakes that
+occlude and echo along each beam, class ``weather``), ``wet_ground`` (a darker road and mirror ghosts
+below it, class ``noise``: the backends cast the mirrored rays, ``cast_sweep(rays, mirror=...)``),
+``motion_blur`` (each column cast from the nominal pose displaced by
+:func:`tolid_sim.conditions.faults.vibration_offsets`, the points reported with the nominal poses, so
+they blur by the offsets) and dead channels (``dead_channels``, ``beam_missing``: those lasers return
+nothing). Conditions draw only from ``condition_rng`` (motion-blur offsets, then one block of flake
+uniforms), never from ``rng``; without any the sweep is the clean one, byte for byte (the clean kernel).
+The other conditions (world, camera and cross-sensor ones) act outside the sweep.
 """
 
 from __future__ import annotations

@@ -16,7 +16,11 @@ sensor's clear-air attenuation (1/m). Parameters come from the condition registr
   β0 = ρ/π, so β enters as π·β), s the transmitted pulse normalised to peak 1,
   s(t) = sin²(π·t / (2·τ_h)) on [0, 2·τ_h] (τ_h the half-power width), ξ the receiver overlap (0 below
   ``overlap_start_m``, linear to 1 at ``overlap_full_m``). The sensor sees the peak of P_soft: one echo at
-  its range R_peak with its power, tabulated over R0 (:func:`fog_table`).
+  its range R_peak with its power, tabulated over R0 (:func:`fog_table`). It is an echo like any other:
+  ranked by power, range-gated, dropped by the SNR model, and its intensity is that of a white
+  Lambertian target at normal incidence at R_peak returning the same power: it reads as reflectivity
+  ρ_eff = P_peak·R_peak²·exp(2a·R_peak) (``calibrated``: 100·ρ_eff, ~3.6 of 100 in heavy fog, ~0.7 in
+  light; ``physical``: P_peak·R_peak²; ``carla``: exp(−a·R_peak)).
 - **Snow** (Hahner et al., "LiDAR Snowfall Simulation for Robust 3D Object Detection", CVPR 2022; Robo3D
   ``create/kitti_c/snow/sampling.py``, ``simulation.py``). The snowfall rate S (mm/h water equivalent) and
   terminal velocity v give the volume share of snow, φ = S / (3.6e6 · ρ_s · v) (ρ_s = 0.1 g/cm³,
@@ -24,7 +28,8 @@ sensor's clear-air attenuation (1/m). Parameters come from the condition registr
   (D_0 = 3 mm, ``snowfall_rate_to_rainfall_rate``) sets the Gunn-Marshall (1958) exponential size
   distribution N(D) ∝ exp(−Λ·D), Λ = 25.5 · R_r^−0.48 /cm (``gunn_marshall``). The flakes' number density
   is n = φ / <π D³/6> = φ·Λ³/π. Along a beam of full divergence θ the footprint has radius w(r) = r·θ/2,
-  so flakes are a Poisson process of rate n·π·w(r)² per metre (:func:`draw_flakes`); a flake of diameter D
+  so flakes are a Poisson process of rate n·π·w(r)² per metre (:func:`flake_draw`; the kernel walks a
+  beam's flakes up to its nearest hit with :func:`flake_step`); a flake of diameter D
   occludes the share s = min(1, (D/2)² / w(r)²) of the beam, returns an echo of power
   s·ρ_snow·ξ(r)·exp(−2a·r)/r² (times the share left by nearer flakes) and leaves 1 − s for what lies
   behind it.

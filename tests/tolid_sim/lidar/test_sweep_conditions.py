@@ -9,9 +9,11 @@ import mujoco
 import numpy as np
 import pytest
 
+from tolid_sim.classes import SIM_INDEX
 from tolid_sim.conditions import ConditionRef, ConditionSet
 from tolid_sim.errors import UserError
-from tolid_sim.lidar import simulate_sweep
+from tolid_sim.lidar import embree_available, simulate_sweep
+from tolid_sim.lidar.kernels import SURFACE_GHOST
 from tolid_sim.lidar.testing import TINY_EGO, GeomDef, make_lidar, make_scene, room_scene, street_scene
 
 _REALISTIC: dict[str, object] = dict(
@@ -138,3 +140,24 @@ def test_bad_condition_inputs_are_one_line_user_errors() -> None:
     with pytest.raises(UserError, match="condition_rng: condition snow draws random numbers"):
         simulate_sweep(compiled, data, lidar, 0.1, np.random.default_rng(0),
                        conditions=ConditionSet((ConditionRef("snow", 1),)))  # fmt: skip
+
+
+@pytest.mark.parametrize("backend", ["mujoco"] + (["embree"] if embree_available() else []))
+def test_all_conditions_together_do_not_depend_on_threads(backend: str) -> None:
+    """Fog, snow, a wet road, motion blur and dead channels at once on a street with moving cars: the
+    sweep cast and post-processed in 2 column chunks on 2 threads is byte-identical to 1 thread, and
+    carries weather points, mirror ghosts and no point on a dead channel."""
+    compiled = street_scene(n_agents=3)
+    lidar = make_lidar(channels=16, columns=512, returns="dual", **_REALISTIC)
+    data = mujoco.MjData(compiled.model)
+    conds = ConditionSet(tuple(ConditionRef(n, 2) for n in ("fog", "snow", "wet_ground", "motion_blur")))
+    runs = [
+        simulate_sweep(compiled, data, lidar, 0.3, np.random.default_rng(1), backend, threads=t,
+                       conditions=conds, condition_rng=np.random.default_rng(2), dead_channels=[3, 9])
+        for t in (1, 2)
+    ]  # fmt: skip
+    _same(*runs)
+    s = runs[0]
+    assert (s.sim_class == SIM_INDEX["weather"]).sum() > 0.05 * s.n_rays
+    assert (s.surface == SURFACE_GHOST).sum() > 0
+    assert (s.range_m[np.isin(s.ring, [3, 9])] == 0).all()
