@@ -77,11 +77,12 @@ class LidarSweep:
     1 the farther of a beam's two reported echoes (``returns: dual``; else 0); ``strongest (N,) bool``:
     the beam's strongest reported echo (the one single-return formats keep); ``surface (N,) uint8``:
     :data:`.kernels.SURFACE_OPAQUE`, ``SURFACE_TRANSMISSIVE`` (on glass or foliage) or ``SURFACE_BEHIND``
-    (an opaque surface seen through one). ``cos_incidence (N,) float32``: |cos| of the beam's angle to
-    the surface (0 for no-return points). ``dropped_range (D,)``, ``dropped_cos (D,)`` float32: true range
-    and |cos| of incidence of the D beams lost to the drop model. ``T_world_from_lidar_end (4, 4)``: the
-    sensor pose at ``t_end``; ``T_world_from_lidar_columns (C, 4, 4)``: its pose at each column's firing
-    time.
+    (an opaque surface seen through one), and under conditions ``SURFACE_AIRBORNE`` (fog, a snowflake) or
+    ``SURFACE_GHOST`` (a mirror image in a wet road). ``cos_incidence (N,) float32``: |cos| of the beam's
+    angle to the surface (0 for no-return points). ``dropped_range (D,)``, ``dropped_cos (D,)`` float32:
+    true range and |cos| of incidence of the D beams lost to the drop model.
+    ``T_world_from_lidar_end (4, 4)``: the sensor pose at ``t_end``; ``T_world_from_lidar_columns
+    (C, 4, 4)``: its pose at each column's firing time (the nominal poses, also under motion blur).
     Counters: ``n_rays`` beams fired (channels × columns), ``n_hits`` beams that met a surface other than
     the ego, ``n_ego`` beams whose first hit is the ego body (points of class ``ego`` with
     ``ego_returns: keep``, else none), ``n_out_of_range`` hits outside [min, max] range,

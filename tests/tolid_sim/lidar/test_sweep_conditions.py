@@ -161,3 +161,19 @@ def test_all_conditions_together_do_not_depend_on_threads(backend: str) -> None:
     assert (s.sim_class == SIM_INDEX["weather"]).sum() > 0.05 * s.n_rays
     assert (s.surface == SURFACE_GHOST).sum() > 0
     assert (s.range_m[np.isin(s.ring, [3, 9])] == 0).all()
+
+
+def test_motion_blur_with_the_faults_stage_offsets() -> None:
+    """With :func:`tolid_sim.conditions.faults.vibration_offsets` itself: the wall points' x is 10 m minus
+    the x offset its column was cast from (1e-4 m), offsets drawn from ``condition_rng`` alone."""
+    from tolid_sim.conditions import faults
+
+    wall = GeomDef("box", (0.1, 20.0, 15.0), (10.1, 0.0, 1.5))
+    compiled = make_scene([wall], ego_size=TINY_EGO)
+    lidar = make_lidar(channels=8, columns=60, fov_deg=30.0, elevation=(-5.0, 5.0), height=1.5)
+    blur = ConditionSet((ConditionRef("motion_blur", 2),))
+    s = simulate_sweep(compiled, mujoco.MjData(compiled.model), lidar, 0.1, np.random.default_rng(0),
+                       conditions=blur, condition_rng=np.random.default_rng(3))  # fmt: skip
+    off = faults.vibration_offsets(60, blur.get("motion_blur") or {}, np.random.default_rng(3))
+    assert len(s) == 8 * 60 and np.ptp(off[:, 0]) > 0.01
+    np.testing.assert_allclose(s.points[:, 0], 10.0 - off[s.column, 0], atol=1e-4)
