@@ -63,13 +63,15 @@ checked as always, and consistency on the surfaces that should still agree: poin
 ``weather`` (fog backscatter, snowflakes) and ``noise`` (crosstalk, mirror ghosts below a wet road) are
 no surface any camera shows and are left out, like points on or behind glass. Expected deviations:
 ``motion_blur`` moves every point with the mount's vibration (a whole-sweep offset of std σ_t per axis
-plus per-column jitter), so the gate allows a displacement D = 3·σ_t·sqrt(1.01) (9.1 / 18.2 / 30.2 cm at
-the three severities): the median D more, the p99 and the class agreement D / Z_NEAR more (measured
-on a heavy nuScenes corpus: median 13.4 cm, class agreement 97.0-100 % per camera, against 2.2 cm and
-99.9 % clean). ``fog`` and ``snow`` leave fewer points to compare (their far returns are lost, near
-ones are the fog's); the others (``beam_missing``, ``cross_sensor``, ``crosstalk``, ``incomplete_echo``,
-``wet_ground``) keep the clean figures on the points they keep. Cameras under fog, snow and motion blur
-have their RGB changed, never their depth and class images.
+plus per-column jitter), so the gate allows a displacement D = 3·σ_t·sqrt(1.01) (12.1 / 24.1 / 30.1 cm
+at the three severities): the median D more and the class agreement D / Z_NEAR more footprint, and the
+p99 is not judged, since a point moved across a depth edge takes any error (measured on nuScenes
+corpora: median 6.4 / 11.1 / 13.4 cm, class agreement 97.0-100 % per camera, p99 up to 77 % on a
+camera where a pole's points moved onto the background, against 2.2 cm, 99.9 % and 1 % clean).
+``fog`` and ``snow`` leave fewer points to compare (their far returns are lost, near ones are the
+fog's); the others (``beam_missing``, ``cross_sensor``, ``crosstalk``, ``incomplete_echo``,
+``wet_ground``) keep the clean figures on the points they keep. Cameras under fog, snow and motion
+blur have their RGB changed, never their depth and class images.
 """
 
 from __future__ import annotations
@@ -195,16 +197,17 @@ class Thresholds:
         """The limit of each of :data:`CHECKS` for a camera of pixel footprint ``footprint_rad`` (rad)
         with ``n_compared`` compared points on a rig of range noise ``noise_m`` (m); None = skipped.
         ``displacement_m`` D: how far a point may be moved by design (3 std of ``motion_blur``'s mount
-        vibration): the median allows D more, and D seen from the nearest compared depth Z_NEAR counts
-        as D / Z_NEAR more relative depth error and more pixel footprint for the class agreement."""
+        vibration): the median allows D more, D seen from the nearest compared depth Z_NEAR counts as
+        D / Z_NEAR more pixel footprint for the class agreement, and the p99 is not judged (a point moved
+        across a depth edge farther than the edge margin takes any error: 1 % of a heavy corpus' points
+        moved off poles and kerbs onto the background 13 m behind)."""
         shift = displacement_m / Z_NEAR_M
         a = CLASS_BASE + K_CLASS * (footprint_rad + shift)
         derived = {
             "median-depth": 2.0 * noise_m + TESSELLATION_M + displacement_m,
             "p99-rel-depth": SEAM_REL
             + (2.576 * noise_m + TESSELLATION_M) / Z_NEAR_M
-            + K_STEP * footprint_rad
-            + shift,
+            + K_STEP * footprint_rad,
             "class-agreement": max(0.0, 1.0 - a - 3.0 * math.sqrt(a * (1.0 - a) / max(n_compared, 1))),
         }
         given = {
@@ -213,8 +216,11 @@ class Thresholds:
             "class-agreement": self.min_class_agreement,
             "visibility": self.max_visibility_violations,
         }
+        skip = self.skip | (
+            {"p99-rel-depth"} if displacement_m > 0 and given["p99-rel-depth"] is None else set()
+        )
         return {
-            name: None if name in self.skip else (given[name] if given[name] is not None else derived[name])
+            name: None if name in skip else (given[name] if given[name] is not None else derived[name])
             for name in CHECKS
         }
 

@@ -160,7 +160,11 @@ def _echoes(
     received power (sum of share x :func:`.realism.received_power`), ``er`` the candidate of most
     power (its labels, incidence and surface code stand for the echo; a mirror ghost, ``SURFACE_GHOST``,
     only when the echo has no other candidate, since the echo's range is its nearest candidate's) and
-    ``ew`` the echo's power as a share of that candidate's full-beam power (its ``weight``). Returns the
+    ``ew`` the echo's power as a share of that candidate's full-beam power (its ``weight``). The echo's
+    range is its nearest candidate's, except that an echo standing for a surface takes the range of its
+    nearest surface candidate: fog backscatter or a snowflake (``SURFACE_AIRBORNE``) up to
+    ``separation`` before a stronger surface adds power to its pulse but does not pull the surface's
+    labelled point off it (without such candidates, as in clear air, the two rules agree). Returns the
     number of echoes."""
     m = 0
     i = 0
@@ -168,6 +172,7 @@ def _echoes(
         d0 = cd[i]
         total, best, best_p = 0.0, i, -1.0
         real, real_p = -1, -1.0  # the strongest candidate that is no mirror ghost
+        d_surface = -1.0  # the nearest candidate that is a surface (neither airborne nor a ghost)
         total_w = 0.0
         j = i
         while j < n and cd[j] - d0 <= separation:
@@ -180,12 +185,15 @@ def _echoes(
                 best, best_p = j, p
             if cs[j] != SURFACE_GHOST and p > real_p:
                 real, real_p = j, p
+            if d_surface < 0.0 and cs[j] != SURFACE_GHOST and cs[j] != SURFACE_AIRBORNE:
+                d_surface = cd[j]
             j += 1
         if cs[best] == SURFACE_GHOST and real >= 0:
             best = real  # a ghost merged with a real echo: the point lies on the real surface, labelled so
         g = cg[best]
         p_rep = received_power(realism, cd[best], cc[best], geom_reflectivity[g], geom_retro[g])
-        ed[m], ep[m], er[m] = d0, total, best
+        on_surface = cs[best] != SURFACE_AIRBORNE and cs[best] != SURFACE_GHOST and d_surface >= 0.0
+        ed[m], ep[m], er[m] = d_surface if on_surface else d0, total, best
         ew[m] = total / p_rep if p_rep > 0.0 else min(total_w, 1.0)
         m += 1
         i = j

@@ -78,13 +78,15 @@ def test_vibration_std_from_the_manifest():
 
 
 def test_gate_allows_the_motion_blur_displacement():
-    """D = 0.3 m: the median limit grows by D, the p99 by D / Z_NEAR, the class share by K_CLASS·D/Z_NEAR."""
+    """D = 0.3 m: the median limit grows by D, the class share by K_CLASS·D/Z_NEAR; the p99 is not judged
+    unless given."""
     from tolid_sim.verify import K_CLASS, Z_NEAR_M, Thresholds
 
     clean = Thresholds().limits(0.02, 0.003, 10**6)
     blurred = Thresholds().limits(0.02, 0.003, 10**6, 0.3)
     assert blurred["median-depth"] - clean["median-depth"] == pytest.approx(0.3)
-    assert blurred["p99-rel-depth"] - clean["p99-rel-depth"] == pytest.approx(0.3 / Z_NEAR_M)
+    assert blurred["p99-rel-depth"] is None  # a point moved across a depth edge takes any error
+    assert Thresholds(max_p99_rel_depth_error=0.5).limits(0.02, 0.003, 10**6, 0.3)["p99-rel-depth"] == 0.5
     assert clean["class-agreement"] - blurred["class-agreement"] == pytest.approx(
         K_CLASS * 0.3 / Z_NEAR_M, rel=0.01
     )

@@ -105,3 +105,22 @@ def test_extinction_law_on_far_returns() -> None:
         sigma = math.sqrt(p_expect * (1 - p_expect) / n)
         assert abs(share - p_expect) < 4 * sigma, (share, p_expect, sigma)
     assert p_clear - p_fog > 10 * math.sqrt(0.25 / n)
+
+
+def test_a_surface_just_behind_the_fog_echo_keeps_its_range() -> None:
+    """A bright wall 5 m ahead lies within echo_separation (1 m) of the fog's echo (~4.6 m): the two are
+    one pulse, stronger than the fog alone, and the wall (the stronger part) stands for it at its own
+    range (5 m minus the noise-free 0), labelled as the wall, not at the fog's nearer range."""
+    wall_x = 5.0
+    compiled = make_scene(
+        [GeomDef("box", (0.1, 20.0, 15.0), (wall_x + 0.1, 0.0, 1.5), reflectivity=0.9)], ego_size=TINY_EGO
+    )
+    lidar = _lidar()
+    data = mujoco.MjData(compiled.model)
+    s = simulate_sweep(compiled, data, lidar, 0.1, np.random.default_rng(0), conditions=_fog(3))
+    table = weather.fog_table(CONDITIONS["fog"].params[2], ATT)
+    assert abs(table.r_peak[int(round(wall_x / table.step))] - wall_x) < 1.0  # the fog echo merges
+    wall = s.surface == 0
+    assert wall.all() and (s.sim_class != SIM_INDEX["weather"]).all()
+    x = s.points[:, 0]
+    np.testing.assert_allclose(x, wall_x, atol=2e-3)  # along rays of up to ±2°: x = r·cos, r ≥ 5
