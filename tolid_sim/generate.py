@@ -55,6 +55,10 @@ MAX_FRAME_RATE_HZ = 1000.0
 """Highest --frame-rate: above it frames would be closer than any LiDAR's firing interval."""
 MAX_SCENE_SECONDS = 3600.0
 """Longest scene time a run may cover (frames / frame rate): road users are placed over it."""
+MAX_OPEN_SESSIONS = 4
+"""A worker holds at most this many rig sessions (compiled scene, renderer, ray caster: ~0.2 GB each at
+nuScenes' image sizes) at once; a job of more rigs (e.g. one rig under 24 conditions) captures a scene's
+frames group by group, the scene built once."""
 CONDITION_STREAM = 0x636F6E64
 """Appended to a frame's random key for the draws of its conditions (``b"cond"``): they never take
 numbers from the clean stream, so everything a condition does not change stays bit-identical."""
@@ -250,6 +254,7 @@ def run_unit(
     """Compute and write ``frames`` of one scene for every rig (one worker's share).
 
     Frames every rig has already committed are skipped (resume); a unit with none left builds nothing.
+    The scene is built once; the rigs capture it in groups of :data:`MAX_OPEN_SESSIONS`.
     ``threads`` caps the ray-casting threads (1 per worker when several workers share the cores).
     ``seconds`` of the result holds the scene, raycast, render, encode and write times (s).
     """
@@ -262,37 +267,37 @@ def run_unit(
     fio.TIMINGS.clear()
     timings: dict[str, float] = {"scene": 0.0, "raycast": 0.0, "render": 0.0}
     tic = time.perf_counter()
-    scene_name, sessions = _open_rig_sessions(job, scene_index, max(frames), rigs, threads)
-    T_global_from_world = _write_maps(writers, scene_index, sessions[0])
+    scene = build_job_scene(job, scene_index, max(frames))
     timings["scene"] += time.perf_counter() - tic
-    try:
-        for f in todo:
-            for r, (session, writer) in enumerate(zip(sessions, writers, strict=True)):
-                if not writer.frame_done(scene_index, f):
-                    frame = capture_frame(
-                        job, session, r, scene_index, scene_name, f, T_global_from_world, timings, result
-                    )
-                    writer.write_frame(frame)
-            result.frames += 1
-            if _progress_queue is not None:
-                _progress_queue.put(1)
-    finally:
-        for session in sessions:
-            session.renderer.close()
+    groups = [
+        list(range(i, min(i + MAX_OPEN_SESSIONS, len(rigs)))) for i in range(0, len(rigs), MAX_OPEN_SESSIONS)
+    ]
+    T_global_from_world = None
+    for k, group in enumerate(groups):
+        tic = time.perf_counter()
+        sessions = [open_rig_session(job, scene, scene_index, r, rigs[r], threads) for r in group]
+        if T_global_from_world is None:
+            T_global_from_world = _write_maps(writers, scene_index, sessions[0])
+        timings["scene"] += time.perf_counter() - tic
+        try:
+            for f in todo:
+                for r, session in zip(group, sessions, strict=True):
+                    if not writers[r].frame_done(scene_index, f):
+                        frame = capture_frame(
+                            job, session, r, scene_index, scene.name, f, T_global_from_world, timings, result
+                        )
+                        writers[r].write_frame(frame)
+                if k == len(groups) - 1:
+                    result.frames += 1
+                    if _progress_queue is not None:
+                        _progress_queue.put(1)
+        finally:
+            for session in sessions:
+                session.renderer.close()
     timings["encode"] = fio.TIMINGS["encode"]
     timings["write"] = fio.TIMINGS["write"]
     result.seconds = timings
     return result
-
-
-def _open_rig_sessions(
-    job: Job, scene_index: int, last_frame: int, rigs: list[RigSpec], threads: int | None
-) -> tuple[str, list[_RigSession]]:
-    """Build the scene (covering the frames up to ``last_frame`` plus 1 s) and compile it, a renderer
-    and a ray-casting backend for each rig; returns the scene name and one session per rig."""
-    scene = build_job_scene(job, scene_index, last_frame)
-    sessions = [open_rig_session(job, scene, scene_index, r, rig, threads) for r, rig in enumerate(rigs)]
-    return scene.name, sessions
 
 
 def build_job_scene(job: Job, scene_index: int, last_frame: int) -> Any:
