@@ -44,7 +44,10 @@ Effects, in the order they are applied (all in linear light: the sRGB image is d
    pixel averages the image along the exact path of its own surface point (z from depth, sky fixed) as
    the camera moves through ``s Delta``, s in [-1/2, 1/2]: a depth-aware line blur of length about
    ``f |Delta_perp| / z``; the blur gathers at the receiving pixel's depth (a near object's edge blurs
-   into itself, not over the background), and flakes blur with the surface behind them.
+   into itself, not over the background), and flakes blur with the surface behind them. The average is
+   that of the bilinear image along the path: exact (a 3 x 3 stencil, :func:`shake_blur`) for paths
+   within 2 px in x and in y, which at the presets' shakes is all but the nearest surfaces; longer paths
+   are sampled every half pixel of their own length.
 
 The order is that of the light's path: fog acts on the scene behind the flakes (a flake is fogged at its
 own, shorter range), the flakes lie in front of everything they cover, and the camera's motion smears
@@ -94,8 +97,30 @@ def decode(rgb: np.ndarray) -> np.ndarray:
 
 
 def encode(lin: np.ndarray) -> np.ndarray:
-    """float linear light -> uint8 sRGB, rounded to the nearest level (``encode(decode(x)) == x``)."""
-    return np.rint(linear_to_srgb(lin.astype(np.float32)) * 255.0).astype(np.uint8)
+    """(H, W, 3) float linear light -> C-contiguous uint8 sRGB, rounded to the nearest level
+    (``encode(decode(x)) == x``): the float32 arithmetic of :func:`linear_to_srgb`, in place on blocks of
+    :data:`BLOCK_ROWS` rows (the same levels)."""
+    lin = np.asarray(lin)
+    out = np.empty(lin.shape, np.uint8)
+    for rows in _blocks(lin.shape[0]):
+        x = np.clip(lin[rows], 0.0, 1.0, dtype=np.float32)
+        y = np.power(x, np.float32(1.0 / 2.4))
+        y *= np.float32(1.055)
+        y -= np.float32(0.055)
+        np.multiply(x, np.float32(12.92), out=y, where=x <= np.float32(0.0031308))
+        y *= np.float32(255.0)
+        out[rows] = np.rint(y, out=y)
+    return out
+
+
+BLOCK_ROWS = 16
+"""The effects work on blocks of this many image rows (ours: ~0.3 MB per float32 channel block at 1600 px,
+cache-resident, and no image-sized temporaries to allocate and fault in)."""
+
+
+def _blocks(H: int) -> list[slice]:
+    """The row blocks of an image of H rows."""
+    return [slice(r0, min(r0 + BLOCK_ROWS, H)) for r0 in range(0, H, BLOCK_ROWS)]
 
 
 # --- figures ----------------------------------------------------------------------------------------
@@ -149,8 +174,14 @@ JITTER_XY, JITTER_Z, JITTER_CLIP = 0.1, 0.05, 3.0
 units of it (3): Robo3D create/kitti_c/motion_blur/gen_motion_blur.py, as the LiDAR's per-column jitter
 (registry.py, motion_blur)."""
 
-MAX_BLUR_SAMPLES = 48
-"""At most this many samples along a pixel's blur path (one per pixel of the longest path, plus one)."""
+MAX_BLUR_SAMPLES = 96
+"""At most this many samples along a pixel's blur path longer than 2 px (:data:`SAMPLES_PER_PX` per pixel
+of its own length, plus one: every path up to 47 px is sampled at least every half pixel)."""
+
+SAMPLES_PER_PX = 2.0
+"""Samples per pixel of a long blur path (ours: at half-pixel spacing the mean of the bilinear image along
+the path is within ~0.01 of its exact value (linear light, 1 = white) on the nuScenes urban frames; at
+one per pixel, up to ~0.02)."""
 
 
 # --- snowfall ---------------------------------------------------------------------------------------
@@ -226,20 +257,25 @@ class CameraEffects:
         return encode(self.apply_linear(frame))
 
     def apply_linear(self, frame: CameraFrame) -> np.ndarray:
-        """As :meth:`apply`, before encoding: (H, W, 3) float32 linear light."""
+        """As :meth:`apply`, before encoding: (H, W, 3) float32 linear light (a view of channel planes)."""
         rgb, depth = _checked(frame)
-        lin = decode(rgb)
+        img = _DECODE[np.ascontiguousarray(rgb.transpose(2, 0, 1))]  # (3, H, W) C-contiguous planes
         rays, ray_norm = _rays(frame.K, frame.size)
-        hit = depth > 0
-        rng_m = depth.astype(np.float64) * ray_norm  # distance along the ray; 0 where nothing was hit
-        if self.fog_alpha is not None:
-            lin = fog(lin, rng_m, hit, self.fog_alpha, self.airlight)
-        if self.snow is not None:
-            lin = snow_haze(lin, frame, rays, ray_norm, rng_m, hit, self.snow)
-            lin = draw_flakes(lin, frame, depth, self.snow, self.fog_alpha, self.airlight)
+        if self.fog_alpha is not None or self.snow is not None:
+            oc = None if self.snow is None else _camera_from_centre(frame, self.snow)
+            for rows in _blocks(depth.shape[0]):
+                hit = depth[rows] > 0
+                rng_m = depth[rows] * ray_norm[rows]  # distance along the ray (m); 0 where nothing was hit
+                if self.fog_alpha is not None:
+                    _blend(img[:, rows], _fog_transmission(rng_m, hit, self.fog_alpha), self.airlight)
+                if self.snow is not None and oc is not None:
+                    t = _haze_transmission(rays[:, rows], ray_norm[rows], rng_m, hit, oc, self.snow)
+                    _blend(img[:, rows], t, SNOW_LINEAR)
+            if self.snow is not None:
+                _draw_flakes(img, frame, depth, self.snow, self.fog_alpha, self.airlight)
         if self.shake_world is not None:
-            lin = shake_blur(lin, frame, depth, rays, self.shake_world)
-        return lin
+            img = _shake_blur(img, frame, depth, rays, self.shake_world)
+        return np.moveaxis(img, 0, -1)
 
 
 _RAYS: dict[tuple[bytes, tuple[int, int]], tuple[np.ndarray, np.ndarray]] = {}
@@ -261,6 +297,7 @@ def _rays(K: np.ndarray, size: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]
 
 
 def _checked(frame: CameraFrame) -> tuple[np.ndarray, np.ndarray]:
+    """The frame's (H, W, 3) uint8 rgb and (H, W) float32 depth, or a UserError naming what is wrong."""
     W, H = frame.size
     if frame.rgb is None or frame.depth is None:
         raise UserError(
@@ -272,13 +309,70 @@ def _checked(frame: CameraFrame) -> tuple[np.ndarray, np.ndarray]:
             f"camera {frame.name}: rgb {frame.rgb.shape} {frame.rgb.dtype} / depth {frame.depth.shape} do "
             f"not match its size {W}x{H}; expected (H, W, 3) uint8 and (H, W) metric depth"
         )
-    return frame.rgb, frame.depth
+    return frame.rgb, np.asarray(frame.depth, dtype=np.float32)
+
+
+def _planes(lin: np.ndarray) -> np.ndarray:
+    """A new (3, H, W) float32 C-contiguous copy of the (H, W, 3) image ``lin``."""
+    return np.array(np.moveaxis(np.asarray(lin), -1, 0), dtype=np.float32, order="C")
+
+
+def _blend(img: np.ndarray, t: np.ndarray, light: float) -> None:
+    """In place on (3, ...) ``img``: ``img t + light (1 - t)`` with (...) float32 transmission ``t``."""
+    img *= t
+    img += np.float32(light) * (np.float32(1.0) - t)
+
+
+def _fog_transmission(r: np.ndarray, hit: np.ndarray, alpha: float) -> np.ndarray:
+    """float32 ``exp(-alpha r)`` of the ranges ``r`` (m), 0 where nothing was ``hit``."""
+    t = np.exp(np.float32(-alpha) * r.astype(np.float32, copy=False))
+    t[~hit] = 0.0
+    return t
 
 
 def fog(lin: np.ndarray, r: np.ndarray, hit: np.ndarray, alpha: float, airlight: float) -> np.ndarray:
-    """Koschmieder: ``lin t + A (1 - t)``, ``t = exp(-alpha r)`` per pixel, t = 0 where nothing was hit."""
-    t = np.where(hit, np.exp(-alpha * r), 0.0).astype(np.float32)[..., None]
-    return lin * t + np.float32(airlight) * (1.0 - t)
+    """Koschmieder: ``lin t + A (1 - t)``, ``t = exp(-alpha r)`` per pixel, t = 0 where nothing was hit.
+    ``lin`` (H, W, 3) linear light, ``r`` (H, W) range along the ray (m); a new (H, W, 3) float32 image."""
+    img = _planes(lin)
+    _blend(img, _fog_transmission(np.asarray(r), np.asarray(hit), alpha), airlight)
+    return np.moveaxis(img, 0, -1)
+
+
+def _camera_from_centre(frame: CameraFrame, snow: Snowfall) -> np.ndarray:
+    """(3,) float64 the camera's position relative to the ball's centre, camera frame (m)."""
+    R_wc = frame.T_world_from_cam[:3, :3]
+    return np.asarray(R_wc.T @ (frame.T_world_from_cam[:3, 3] - snow.centre), dtype=np.float64)
+
+
+def _haze_transmission(
+    rays: np.ndarray, ray_norm: np.ndarray, r: np.ndarray, hit: np.ndarray, oc: np.ndarray, snow: Snowfall
+) -> np.ndarray:
+    """float32 transmission of the unresolved flakes along each ray (see :func:`snow_haze`): ``rays``
+    (2, ...) x/z and y/z, ``ray_norm``, ``r`` (m) and ``hit`` (...), ``oc`` as :func:`_camera_from_centre`."""
+    f32 = np.float32
+    b = rays[0] * f32(oc[0])
+    b += rays[1] * f32(oc[1])
+    b += f32(oc[2])
+    b /= ray_norm  # d . (c - o), d the unit ray
+    disc = b * b
+    disc -= f32(float(oc @ oc) - snow.radius**2)
+    meets = disc > 0
+    root = np.sqrt(np.maximum(disc, 0.0, out=disc), out=disc)
+    end = np.minimum(r.astype(np.float32, copy=False), f32(SNOW_DOMAIN_M))
+    end[~hit] = SNOW_DOMAIN_M
+    # the part of [0, end] inside the ball, [max(0, -b - root), min(end, -b + root)], where the ray meets it
+    far = np.subtract(root, b)
+    np.minimum(far, end, out=far)
+    near = np.negative(b, out=b)
+    near -= root
+    np.maximum(near, 0.0, out=near)
+    far -= near
+    np.maximum(far, 0.0, out=far)
+    far[~meets] = 0.0
+    end -= far  # the path outside the ball
+    np.maximum(end, 0.0, out=end)
+    end *= f32(-snow.model.haze_per_m)
+    return np.exp(end, out=end)
 
 
 def snow_haze(
@@ -292,19 +386,12 @@ def snow_haze(
 ) -> np.ndarray:
     """The unresolved flakes beyond the drawn ball: Koschmieder at the snow's extinction over the part of
     each ray outside the ball, up to the surface or :data:`SNOW_DOMAIN_M`, flakes' brightness as airlight.
-    ``rays`` (2, H, W) x/z, y/z and ``ray_norm`` (H, W) as :func:`_rays`; ``r`` (H, W) range (m)."""
-    R_wc = frame.T_world_from_cam[:3, :3]
-    oc = R_wc.T @ (frame.T_world_from_cam[:3, 3] - snow.centre)  # camera - centre, camera frame
-    b = (rays[0] * oc[0] + rays[1] * oc[1] + oc[2]) / ray_norm  # d . (c - o), d the unit ray
-    disc = b**2 - (oc @ oc - snow.radius**2)
-    root = np.sqrt(np.maximum(disc, 0.0))
-    end = np.where(hit, np.minimum(r, SNOW_DOMAIN_M), SNOW_DOMAIN_M)
-    inside = np.where(
-        disc > 0, np.clip(np.minimum(end, -b + root) - np.maximum(0.0, -b - root), 0, None), 0.0
-    )
-    path = np.maximum(end - inside, 0.0)
-    t = np.exp(-snow.model.haze_per_m * path).astype(np.float32)[..., None]
-    return lin * t + np.float32(SNOW_LINEAR) * (1.0 - t)
+    ``rays`` (2, H, W) x/z, y/z and ``ray_norm`` (H, W) as :func:`_rays`; ``r`` (H, W) range (m). A new
+    (H, W, 3) float32 image."""
+    img = _planes(lin)
+    oc = _camera_from_centre(frame, snow)
+    _blend(img, _haze_transmission(rays, ray_norm, np.asarray(r), np.asarray(hit), oc, snow), SNOW_LINEAR)
+    return np.moveaxis(img, 0, -1)
 
 
 def draw_flakes(
@@ -315,87 +402,151 @@ def draw_flakes(
     fog_alpha: float | None = None,
     airlight: float = AIRLIGHT_LINEAR,
 ) -> np.ndarray:
-    """Composite the keyframe's flakes over ``lin`` (see the module docstring, effect 2)."""
+    """Composite the keyframe's flakes over ``lin`` (see the module docstring, effect 2): a new (H, W, 3)
+    float32 image; ``depth`` (H, W) the scene's z-depth (m), 0 where nothing was hit."""
+    img = _planes(lin)
+    _draw_flakes(img, frame, np.asarray(depth, dtype=np.float32), snow, fog_alpha, airlight)
+    return np.moveaxis(img, 0, -1)
+
+
+_STENCILS: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+STAMP_CHUNK = 1 << 16
+"""Disc pixels drawn per vectorised step (ours: keeps the step's arrays cache-sized)."""
+
+
+def _stencil(k: int) -> tuple[np.ndarray, np.ndarray]:
+    """(M,) int64 column and row offsets of the (2k + 1)^2 square about a disc's nearest pixel that a disc
+    of radius + 1/2 <= k can reach from a centre within half a pixel of that pixel (the corners it cannot
+    reach would get a coverage of 0)."""
+    if k not in _STENCILS:
+        off = np.arange(-k, k + 1)
+        ox, oy = (g.reshape(-1) for g in np.meshgrid(off, off))
+        gap = np.hypot(np.maximum(np.abs(ox) - 0.5, 0.0), np.maximum(np.abs(oy) - 0.5, 0.0))
+        _STENCILS[k] = (ox[gap < k], oy[gap < k])
+    return _STENCILS[k]
+
+
+def _draw_flakes(
+    img: np.ndarray,
+    frame: CameraFrame,
+    depth: np.ndarray,
+    snow: Snowfall,
+    fog_alpha: float | None,
+    airlight: float,
+) -> None:
+    """:func:`draw_flakes` in place on the (3, H, W) float32 ``img``."""
     W, H = frame.size
     T_cam_from_world = geometry.invert_transform(frame.T_world_from_cam)
     fall = snow.model.fall_m
-    # Streak: each flake is drawn at copies spread over its fall during the exposure (world -z).
-    top = geometry.project_points(snow.positions + [0, 0, fall / 2], frame.K, (W, H), T_cam_from_world)
-    bot = geometry.project_points(snow.positions - [0, 0, fall / 2], frame.K, (W, H), T_cam_from_world)
-    f = 0.5 * (frame.K[0, 0] + frame.K[1, 1])
-    z = 0.5 * (top.depth + bot.depth)
+    # Streak: each flake is drawn at copies spread over its fall during the exposure (world -z), from its
+    # top to its bottom: its camera-frame position -/+ half the fall, rotated into the camera frame.
+    R, tr = T_cam_from_world[:3, :3], T_cam_from_world[:3, 3]
+    half = R @ np.array([0.0, 0.0, fall / 2])
+    pos = snow.positions
+    # (transform_points written out per coordinate: the flakes behind the camera are culled on z first)
+    z = pos[:, 0] * R[2, 0] + pos[:, 1] * R[2, 1] + pos[:, 2] * R[2, 2] + tr[2]
+    keep = np.flatnonzero(
+        (z > MIN_FLAKE_DEPTH_M) & (z + half[2] > MIN_FLAKE_DEPTH_M) & (z - half[2] > MIN_FLAKE_DEPTH_M)
+    )
+    pk = pos[keep]
+    p_cam = np.stack([pk @ R[0] + tr[0], pk @ R[1] + tr[1], z[keep]], axis=1)
+    uv_t = geometry.project_points(p_cam + half, frame.K, (W, H)).uv
+    uv_b = geometry.project_points(p_cam - half, frame.K, (W, H)).uv
     margin = MAX_DISC_RADIUS_PX + 1
-    keep = (z > MIN_FLAKE_DEPTH_M) & (top.depth > MIN_FLAKE_DEPTH_M) & (bot.depth > MIN_FLAKE_DEPTH_M)
-    uv_t, uv_b = top.uv, bot.uv
+    inside = np.ones(len(keep), bool)
     for uv in (uv_t, uv_b):
-        keep &= (uv[:, 0] > -margin) & (uv[:, 0] < W - 1 + margin) & (uv[:, 1] > -margin)
-        keep &= uv[:, 1] < H - 1 + margin
-    if not keep.any():
-        return lin
-    uv_t, uv_b, z, D = uv_t[keep], uv_b[keep], z[keep], snow.diameters[keep]
-    p_cam = geometry.transform_points(T_cam_from_world, snow.positions[keep])
-    rng_f = np.linalg.norm(p_cam, axis=1)
+        inside &= (uv[:, 0] > -margin) & (uv[:, 0] < W - 1 + margin) & (uv[:, 1] > -margin)
+        inside &= uv[:, 1] < H - 1 + margin
+    if not inside.any():
+        return
+    uv_t, uv_b, p_cam, keep = uv_t[inside], uv_b[inside], p_cam[inside], keep[inside]
+    z, D = p_cam[:, 2], snow.diameters[keep]
+    f = 0.5 * (frame.K[0, 0] + frame.K[1, 1])
     rho_g = f * D / (2 * z)  # geometric radius (px)
     rho = np.minimum(np.hypot(rho_g, f * APERTURE_M / (2 * z)), MAX_DISC_RADIUS_PX)
     opacity = np.minimum(1.0, rho_g**2 / np.maximum(rho, 1e-12) ** 2)  # defocus spreads, keeps the area
-    colour = np.full(z.shape, SNOW_LINEAR)
+    colour = None
     if fog_alpha is not None:
-        tf = np.exp(-fog_alpha * rng_f)
-        colour = colour * tf + airlight * (1 - tf)
+        tf = np.exp(-fog_alpha * np.linalg.norm(p_cam, axis=1))  # fogged at the flake's own range
+        colour = SNOW_LINEAR * tf + airlight * (1 - tf)
     streak = np.linalg.norm(uv_b - uv_t, axis=1)
     copies = np.clip(np.ceil(streak / np.maximum(rho, 0.5)), 1, MAX_STREAK_COPIES).astype(np.int64)
     idx = np.repeat(np.arange(len(z)), copies)
     frac = (np.arange(len(idx)) - np.repeat(np.cumsum(copies) - copies, copies) + 0.5) / copies[idx]
     centres = uv_t[idx] + (uv_b[idx] - uv_t[idx]) * frac[:, None]
     share = 1.0 / copies[idx]  # each copy carries its share of the flake's exposure
-    rho_i, rho_g_i, op_i, z_i, col_i = rho[idx], rho_g[idx], opacity[idx], z[idx], colour[idx]
-
-    npix = W * H
-    log_t = np.zeros(npix)
-    wsum = np.zeros(npix)
-    csum = np.zeros(npix)
-    dflat = depth.reshape(-1)
+    rho_i = rho[idx]
+    z_i = z[idx].astype(np.float32)
+    col_i = None if colour is None else colour[idx]
+    # Sub-pixel footprints: one pixel, the opacity of the flake's area (pi rho_g^2 pixels); wider ones
+    # cover each pixel of their disc by rho + 1/2 - (distance to the centre), clipped to [0, 1].
     small = rho_i < 0.5
-    # sub-pixel footprints: one pixel, the opacity of the flake's area (pi rho_g^2 pixels)
-    groups: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
-    if small.any():
-        pix = np.floor(centres[small] + 0.5).astype(np.int64)
-        a = np.minimum(math.pi * rho_g_i[small] ** 2, 1.0) * share[small]
-        groups.append((pix, a, np.flatnonzero(small)))
-    big = np.flatnonzero(~small)
-    if big.size:
-        k_of = np.ceil(rho_i[big] + 0.5).astype(np.int64)
-        for k in np.unique(k_of):
-            sel = big[k_of == k]
-            off = np.arange(-k, k + 1)
-            ox, oy = np.meshgrid(off, off)
-            ox, oy = ox.reshape(-1), oy.reshape(-1)
-            base = np.floor(centres[sel] + 0.5).astype(np.int64)
-            px = base[:, None, 0] + ox[None]
-            py = base[:, None, 1] + oy[None]
-            dist = np.hypot(px - centres[sel, None, 0], py - centres[sel, None, 1])
-            cover = np.clip(rho_i[sel, None] + 0.5 - dist, 0.0, 1.0)
-            a = cover * op_i[sel, None] * share[sel, None]
-            pix = np.stack([px.reshape(-1), py.reshape(-1)], axis=1)
-            groups.append((pix, a.reshape(-1), np.repeat(sel, ox.size)))
-    for pix, a, which in groups:
-        ok = (pix[:, 0] >= 0) & (pix[:, 0] < W) & (pix[:, 1] >= 0) & (pix[:, 1] < H) & (a > 0)
-        flat = pix[ok, 1] * W + pix[ok, 0]
-        a, which = a[ok], which[ok]
-        surf = dflat[flat]
-        vis = (surf <= 0) | (z_i[which] < surf)  # in front of the scene's surface at that pixel
-        flat, a, which = flat[vis], np.minimum(a[vis], 0.999), which[vis]
-        log_t += np.bincount(flat, np.log1p(-a), npix)
-        wsum += np.bincount(flat, a, npix)
-        csum += np.bincount(flat, a * col_i[which], npix)
-    touched = wsum > 0
-    if not touched.any():
-        return lin
-    out = lin.reshape(-1, 3).copy()
-    t = np.exp(log_t[touched])[:, None]
-    c = (csum[touched] / wsum[touched])[:, None]
-    out[touched] = (out[touched] * t + c * (1.0 - t)).astype(np.float32)
-    return out.reshape(H, W, 3)
+    area_a = np.minimum(math.pi * rho_g[idx] ** 2, 1.0) * share
+    disc_a = opacity[idx] * share
+
+    # The flakes are accumulated on a canvas padded by the farthest a stamp reaches outside the image (a
+    # centre up to `margin` px outside it, a disc of up to `margin` px), so no stamp is clipped; the
+    # canvas is cropped to the image at the end.
+    pad = 2 * margin
+    Wp, Hp = W + 2 * pad, H + 2 * pad
+    depth_p = np.zeros(Hp * Wp, np.float32)  # 0 outside the image: nothing there occludes
+    depth_p.reshape(Hp, Wp)[pad : pad + H, pad : pad + W] = depth
+    log_t = np.zeros(Hp * Wp)  # sum of log(1 - a) per pixel
+    wsum = csum = None
+    if col_i is not None:
+        wsum, csum = np.zeros(Hp * Wp), np.zeros(Hp * Wp)
+    base = np.floor(centres + 0.5).astype(np.int64)
+    base_flat = (base[:, 1] + pad) * Wp + base[:, 0] + pad
+    centre_in = (centres - base).astype(np.float32)  # the centre within its nearest pixel
+    k_of = np.where(small, 0, np.ceil(rho_i + 0.5)).astype(np.int64)
+    for k in np.unique(k_of):
+        group = np.flatnonzero(k_of == k)
+        ox, oy = _stencil(int(k)) if k else (np.zeros(1, np.int64), np.zeros(1, np.int64))
+        step = max(1, STAMP_CHUNK // ox.size)
+        for s in range(0, group.size, step):
+            sel = group[s : s + step]
+            if k == 0:  # one pixel, the flake's area
+                a = area_a[sel].astype(np.float32)[:, None]
+            else:
+                dx = ox.astype(np.float32)[None] - centre_in[sel, :1]
+                dy = oy.astype(np.float32)[None] - centre_in[sel, 1:]
+                dx *= dx
+                dy *= dy
+                dx += dy
+                a = np.subtract((rho_i[sel] + 0.5).astype(np.float32)[:, None], np.sqrt(dx, out=dx), out=dx)
+                np.clip(a, 0.0, 1.0, out=a)
+                a *= disc_a[sel].astype(np.float32)[:, None]
+            flat = (base_flat[sel, None] + (oy * Wp + ox)[None]).reshape(-1)
+            a = a.reshape(-1)
+            surf = depth_p[flat]
+            # drawn only in front of the scene's surface at that pixel (a zero opacity adds nothing)
+            a[(surf > 0) & (surf <= np.repeat(z_i[sel], ox.size))] = 0.0
+            np.minimum(a, np.float32(0.999), out=a)
+            a64 = a.astype(np.float64)
+            np.add.at(log_t, flat, np.log1p(-a64))
+            if wsum is not None and csum is not None and col_i is not None:
+                np.add.at(wsum, flat, a64)
+                np.add.at(csum, flat, a64 * np.repeat(col_i[sel], ox.size))
+    log_t = log_t.reshape(Hp, Wp)[pad : pad + H, pad : pad + W]
+    if wsum is not None and csum is not None:
+        wsum = wsum.reshape(Hp, Wp)[pad : pad + H, pad : pad + W]
+        csum = csum.reshape(Hp, Wp)[pad : pad + H, pad : pad + W]
+    for rows in _blocks(H):
+        t = np.exp(log_t[rows]).astype(np.float32)
+        if wsum is None or csum is None:
+            c: float | np.ndarray = SNOW_LINEAR  # every flake's colour
+        else:
+            w = wsum[rows]
+            c = np.divide(csum[rows], w, out=np.zeros(w.shape), where=w > 0).astype(np.float32)
+        block = img[:, rows]
+        block *= t
+        block += (np.float32(1.0) - t) * c
+
+
+# --- motion blur ------------------------------------------------------------------------------------
+
+PATH_CHUNK = 1 << 16
+"""Pixels whose long paths are sampled per vectorised step (ours: keeps the step's arrays cache-sized)."""
 
 
 def shake_blur(
@@ -403,53 +554,198 @@ def shake_blur(
 ) -> np.ndarray:
     """Average of the image along each surface point's path as the camera moves by ``s Delta``,
     s uniform in [-1/2, 1/2] (module docstring, effect 3); pixels with no surface do not move.
-    ``rays`` (2, H, W) x/z, y/z as :func:`_rays`; ``shake_world`` (3,) m, world frame."""
+    ``lin`` (H, W, 3) linear light; ``rays`` (2, H, W) x/z, y/z as :func:`_rays`; ``shake_world`` (3,) m,
+    world frame. A new (H, W, 3) float32 image."""
+    img = _shake_blur(_planes(lin), frame, np.asarray(depth, dtype=np.float32), rays, shake_world)
+    return np.moveaxis(img, 0, -1)
+
+
+def _shake_blur(
+    src: np.ndarray, frame: CameraFrame, depth: np.ndarray, rays: np.ndarray, shake_world: np.ndarray
+) -> np.ndarray:
+    """:func:`shake_blur` of the (3, H, W) float32 ``src``: a new (3, H, W) image, or ``src`` itself when
+    nothing moves.
+
+    A pixel's path runs from ``p - d/2`` to ``p + d/2``, ``d = z [K00 (x dz - dx) + K01 (y dz - dy),
+    K11 (y dz - dy)] / (z^2 - dz^2/4)`` the image motion of its surface point (ray (x, y, 1), depth z) over
+    the exposure, exact in Delta (the path's midpoint is ``p`` to second order, ``|d| dz / 4z``). When
+    ``|d_x|, |d_y| <= 2`` px each half of the path stays in one cell of the bilinear image, and the mean of
+    the bilinear image along it is exactly a 3 x 3 stencil: centre ``1 - (a + b)/4 + ab/12``, the two
+    horizontal neighbours ``a/8 - ab/24`` each, the vertical ones ``b/8 - ab/24``, the diagonal pair along
+    ``d`` ``ab/24`` each (``a = |d_x|``, ``b = |d_y|``). Longer paths average the bilinear image at
+    ``ceil(2 |d|) + 1`` points (:data:`SAMPLES_PER_PX`, at most :data:`MAX_BLUR_SAMPLES`) evenly spaced
+    along their own length."""
     W, H = frame.size
     delta = frame.T_world_from_cam[:3, :3].T @ np.asarray(shake_world, dtype=np.float64)  # camera frame
-    idx = np.flatnonzero(depth.reshape(-1) > 0)  # the pixels that move
-    if not np.any(delta) or idx.size == 0:
-        return lin
+    if not np.any(delta) or not np.any(depth > 0):
+        return src
     K = frame.K
-    z = depth.reshape(-1)[idx].astype(np.float64)
-    X = rays[0].reshape(-1)[idx] * z  # the surface point of every such pixel, camera frame
-    Y = rays[1].reshape(-1)[idx] * z
+    f32 = np.float32
+    cu = f32(K[0, 0] * delta[2]), f32(K[0, 1] * delta[2]), f32(K[0, 0] * delta[0] + K[0, 1] * delta[1])
+    cv = f32(K[1, 1] * delta[2]), f32(K[1, 1] * delta[1])
+    dz2 = f32(delta[2] ** 2 / 4)
+    out = np.empty_like(src)
+    P = np.empty((3, BLOCK_ROWS + 2, W + 2), np.float32)  # one block of rows with its clamped border
+    tmp = np.empty((3, BLOCK_ROWS, W), np.float32)
+    tmp2 = np.empty((3, BLOCK_ROWS, W), np.float32)
+    long_at: list[np.ndarray] = []
+    long_d: list[np.ndarray] = []
+    for rows in _blocks(H):
+        z = depth[rows]
+        moving = z > 0
+        if not moving.any():
+            out[:, rows] = src[:, rows]
+            continue
+        scale = np.zeros(z.shape, np.float32)
+        np.divide(z, z * z - dz2, out=scale, where=moving)
+        du = rays[0, rows] * cu[0]
+        du += rays[1, rows] * cu[1]
+        du -= cu[2]
+        du *= scale
+        dv = rays[1, rows] * cv[0]
+        dv -= cv[1]
+        dv *= scale
+        a, b = np.abs(du), np.abs(dv)
+        long = (a > 2) | (b > 2)
+        if long.any():  # sampled below; the stencil leaves them as they are meanwhile
+            at = np.flatnonzero(long)
+            long_at.append(at + rows.start * W)
+            long_d.append(np.stack([du.reshape(-1)[at], dv.reshape(-1)[at]]))
+            a[long] = 0.0
+            b[long] = 0.0
+        _stencil_block(src, out, rows, a, b, du * dv > 0, P, tmp, tmp2)
+    if long_at:
+        at = np.concatenate(long_at)
+        d = np.concatenate(long_d, axis=1)
+        flat_out = out.reshape(3, -1)
+        for s in range(0, at.size, PATH_CHUNK):
+            sl = slice(s, s + PATH_CHUNK)
+            mean = _path_mean(src, frame, depth, rays, delta, at[sl], d[0, sl], d[1, sl])
+            for c in range(3):
+                flat_out[c, at[sl]] = mean[c]
+    return out
 
-    def at(s: float) -> tuple[np.ndarray, np.ndarray]:
-        x, y, zz = X - s * delta[0], Y - s * delta[1], z - s * delta[2]
-        return (K[0, 0] * x + K[0, 1] * y) / zz + K[0, 2], K[1, 1] * y / zz + K[1, 2]
 
-    ua, va = at(-0.5)
-    ub, vb = at(0.5)
-    length = float(np.max(np.hypot(ub - ua, vb - va)))
-    n = int(np.clip(math.ceil(length) + 1, 1, MAX_BLUR_SAMPLES))
-    flat = lin.reshape(-1, 3)
-    acc = np.zeros((idx.size, 3), np.float32)
-    du, dv = (ub - ua).astype(np.float32), (vb - va).astype(np.float32)
-    ua, va = ua.astype(np.float32), va.astype(np.float32)
-    for i in range(n):
-        s = np.float32((i + 0.5) / n)  # the path is a straight line to first order in Delta
-        acc += _bilinear(flat, ua + du * s, va + dv * s, W, H)
-    out = flat.copy()
-    out[idx] = acc / np.float32(n)
-    return out.reshape(H, W, 3)
+def _stencil_block(
+    src: np.ndarray,
+    out: np.ndarray,
+    rows: slice,
+    a: np.ndarray,
+    b: np.ndarray,
+    pos: np.ndarray,
+    P: np.ndarray,
+    tmp: np.ndarray,
+    tmp2: np.ndarray,
+) -> None:
+    """``out[:, rows]`` = the 3 x 3 stencil of :func:`_shake_blur` on ``src`` (3, H, W) for paths of
+    ``a`` = |d_x|, ``b`` = |d_y| px ((n, W) for the n rows; 0: the pixel is copied), ``pos`` where
+    d_x d_y > 0. Edges are clamped (the bilinear image's edge). ``P``, ``tmp``, ``tmp2``: work buffers of
+    (3, BLOCK_ROWS + 2, W + 2) and (3, BLOCK_ROWS, W)."""
+    _, H, W = src.shape
+    r0, r1 = rows.start, rows.stop
+    n = r1 - r0
+    f32 = np.float32
+    ab = a * b
+    wd = ab * f32(1 / 24)
+    wx = a * f32(1 / 8)
+    wx -= wd
+    wy = b * f32(1 / 8)
+    wy -= wd
+    w0 = wx + wy
+    w0 += wd
+    w0 *= f32(-2)
+    w0 += f32(1)
+    Pm, t, t2 = P[:, : n + 2], tmp[:, :n], tmp2[:, :n]
+    Pm[:, 1 : n + 1, 1 : W + 1] = src[:, rows]
+    Pm[:, 0, 1 : W + 1] = src[:, max(r0 - 1, 0)]
+    Pm[:, n + 1, 1 : W + 1] = src[:, min(r1, H - 1)]
+    Pm[:, :, 0] = Pm[:, :, 1]
+    Pm[:, :, W + 1] = Pm[:, :, W]
+    o = out[:, rows]
+    np.multiply(Pm[:, 1:-1, 1:-1], w0, out=o)
+    np.add(Pm[:, 1:-1, :-2], Pm[:, 1:-1, 2:], out=t)
+    t *= wx
+    o += t
+    np.add(Pm[:, :-2, 1:-1], Pm[:, 2:, 1:-1], out=t)
+    t *= wy
+    o += t
+    if wd.any():  # the diagonal pair along d: (+1, +1) and (-1, -1) when d_x d_y > 0, else the other
+        np.copyto(t, Pm[:, 2:, :-2])
+        np.copyto(t, Pm[:, 2:, 2:], where=pos)
+        np.copyto(t2, Pm[:, :-2, 2:])
+        np.copyto(t2, Pm[:, :-2, :-2], where=pos)
+        t += t2
+        t *= wd
+        o += t
+
+
+def _path_mean(
+    src: np.ndarray,
+    frame: CameraFrame,
+    depth: np.ndarray,
+    rays: np.ndarray,
+    delta: np.ndarray,
+    at: np.ndarray,
+    du: np.ndarray,
+    dv: np.ndarray,
+) -> np.ndarray:
+    """(3, N) mean of the bilinear image ``src`` (3, H, W) along the paths ``du``, ``dv`` (N,) px of the
+    pixels at flat indices ``at``, at ``ceil(SAMPLES_PER_PX |d|) + 1`` points each (at most
+    :data:`MAX_BLUR_SAMPLES`)."""
+    W, H = frame.size
+    K = frame.K
+    n = np.clip(np.ceil(SAMPLES_PER_PX * np.hypot(du, dv)) + 1, 1, MAX_BLUR_SAMPLES).astype(np.int64)
+    order = np.argsort(-n, kind="stable")  # the most samples first: sample j works on a prefix
+    at, n, du, dv = at[order], n[order], du[order], dv[order]
+    z = depth.reshape(-1)[at].astype(np.float64)
+    zz = z + 0.5 * delta[2]  # the path starts at s = -1/2: the surface point seen from p - Delta / 2
+    x = rays[0].reshape(-1)[at] * z + 0.5 * delta[0]
+    y = rays[1].reshape(-1)[at] * z + 0.5 * delta[1]
+    ua = ((K[0, 0] * x + K[0, 1] * y) / zz + K[0, 2]).astype(np.float32)
+    va = (K[1, 1] * y / zz + K[1, 2]).astype(np.float32)
+    inv = (1.0 / n).astype(np.float32)
+    flat = src.reshape(3, -1)
+    acc = np.zeros((3, at.size), np.float32)
+    counts = np.searchsorted(-n, -np.arange(int(n[0])), side="left")  # pixels with more than j samples
+    for j, m in enumerate(counts):
+        s = inv[:m] * np.float32(j + 0.5)
+        acc[:, :m] += _bilinear(flat, ua[:m] + du[:m] * s, va[:m] + dv[:m] * s, W, H)
+    acc *= inv
+    mean = np.empty_like(acc)
+    mean[:, order] = acc
+    return mean
 
 
 def _bilinear(flat: np.ndarray, u: np.ndarray, v: np.ndarray, W: int, H: int) -> np.ndarray:
-    """(N, 3) bilinear samples of the image ``flat`` (H*W, 3) at pixel coordinates (u, v) (N,), edges
+    """(3, N) bilinear samples of the image ``flat`` (3, H*W) at pixel coordinates (u, v) (N,), edges
     clamped."""
     u = np.clip(u, 0, W - 1)
     v = np.clip(v, 0, H - 1)
-    x0 = np.minimum(u.astype(np.int64), max(W - 2, 0))
-    y0 = np.minimum(v.astype(np.int64), max(H - 2, 0))
-    fx = (u - x0.astype(np.float32))[:, None]
-    fy = (v - y0.astype(np.float32))[:, None]
-    i = y0 * W + x0
-    dx, dy = int(W > 1), W * int(H > 1)
-    a, b = flat[i], flat[i + dx]
-    top = a + (b - a) * fx
-    a, b = flat[i + dy], flat[i + dy + dx]
-    bot = a + (b - a) * fx
-    return top + (bot - top) * fy
+    x0 = np.minimum(u.astype(np.intp), max(W - 2, 0))
+    y0 = np.minimum(v.astype(np.intp), max(H - 2, 0))
+    fx = u - x0.astype(np.float32)
+    fy = v - y0.astype(np.float32)
+    i00 = y0 * W + x0
+    i10 = i00 + int(W > 1)
+    i01 = i00 + W * int(H > 1)
+    i11 = i01 + int(W > 1)
+    out = np.empty((3, u.size), np.float32)
+    for c in range(3):
+        f = flat[c]
+        top = np.take(f, i00)
+        right = np.take(f, i10)
+        right -= top
+        right *= fx
+        top += right
+        bot = np.take(f, i01)
+        right = np.take(f, i11)
+        right -= bot
+        right *= fx
+        bot += right
+        bot -= top
+        bot *= fy
+        np.add(top, bot, out=out[c])
+    return out
 
 
 def draw_shake(params: dict[str, float], rng: np.random.Generator) -> np.ndarray:

@@ -236,6 +236,58 @@ def test_blur_is_depth_aware_and_leaves_the_sky() -> None:
     assert abs(ramp[0] - 5.0) <= 1 and abs(ramp[1] - 10.0) <= 1  # f dx / z at 2 m and 1 m
 
 
+def _bilinear_reference(img: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """(N, 3) samples of the bilinear interpolant of the (H, W, 3) image at (u, v), edges clamped."""
+    h, w = img.shape[:2]
+    u, v = np.clip(u, 0, w - 1), np.clip(v, 0, h - 1)
+    x0 = np.minimum(np.floor(u).astype(int), w - 2)
+    y0 = np.minimum(np.floor(v).astype(int), h - 2)
+    fx, fy = (u - x0)[:, None], (v - y0)[:, None]
+    top = img[y0, x0] * (1 - fx) + img[y0, x0 + 1] * fx
+    bot = img[y0 + 1, x0] * (1 - fx) + img[y0 + 1, x0 + 1] * fx
+    return top * (1 - fy) + bot * fy
+
+
+@pytest.mark.parametrize(
+    ("shake", "atol_short"),
+    [
+        ((0.012, -0.009, 0.0), 1e-5),  # oblique in the image plane: all paths within 2 px, the stencil exact
+        ((0.03, 0.02, 0.01), 5e-3),  # along the axis too: paths 0.2-4 px; midpoints off p by |d| dz / 4z
+    ],
+)
+def test_blur_is_the_mean_of_the_bilinear_image_along_each_path(
+    shake: tuple[float, float, float], atol_short: float
+) -> None:
+    rng = np.random.default_rng(8)
+    rgb = rng.integers(0, 256, (H, W, 3), dtype=np.uint8)  # texture at every pixel: the hardest case
+    depth = rng.uniform(1.0, 20.0, (H, W))
+    depth[:6] = 0.0  # sky
+    delta = np.array(shake)  # camera frame = world frame
+    out = cc.CameraEffects(shake_world=delta).apply_linear(_frame(rgb, depth))
+    lin = cc.decode(rgb).astype(np.float64)
+    # the reference: 2000 samples of the bilinear image along each pixel's path, its surface point seen
+    # from the camera displaced by -Delta/2 to +Delta/2
+    vv, uu = np.nonzero(depth > 0)
+    z = depth[vv, uu]
+    X, Y = (uu - K[0, 2]) / K[0, 0] * z, (vv - K[1, 2]) / K[1, 1] * z
+
+    def seen_from(s: float) -> tuple[np.ndarray, np.ndarray]:
+        zz = z - s * delta[2]
+        return K[0, 0] * (X - s * delta[0]) / zz + K[0, 2], K[1, 1] * (Y - s * delta[1]) / zz + K[1, 2]
+
+    (ua, va), (ub, vb) = seen_from(-0.5), seen_from(0.5)
+    n = 2000
+    samples = (np.arange(n) + 0.5) / n
+    ref = sum(_bilinear_reference(lin, ua + (ub - ua) * s, va + (vb - va) * s) for s in samples) / n
+    short = np.maximum(np.abs(ub - ua), np.abs(vb - va)) <= 2.0
+    got = out[vv, uu]
+    assert short.any()
+    np.testing.assert_allclose(got[short], ref[short], atol=atol_short, rtol=0)
+    if (~short).any():  # longer paths: sampled every half pixel of their own length
+        np.testing.assert_allclose(got[~short], ref[~short], atol=0.02, rtol=0)
+    assert np.array_equal(out[:6], cc.decode(rgb)[:6])  # the sky does not move
+
+
 def test_zero_shake_gives_the_identical_image() -> None:
     rgb = np.random.default_rng(0).integers(0, 256, (H, W, 3), dtype=np.uint8)
     frame = _frame(rgb, np.random.default_rng(1).uniform(0.5, 50, (H, W)))
