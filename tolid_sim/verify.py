@@ -70,7 +70,9 @@ corpora: median 6.4 / 11.1 / 13.4 cm, class agreement 97.0-100 % per camera, p99
 camera where a pole's points moved onto the background, against 2.2 cm, 99.9 % and 1 % clean).
 ``fog`` and ``snow`` leave fewer points to compare (their far returns are lost, near ones are the
 fog's); the others (``beam_missing``, ``cross_sensor``, ``crosstalk``, ``incomplete_echo``,
-``wet_ground``) keep the clean figures on the points they keep. Cameras under fog, snow and motion
+``wet_ground``) keep the clean figures on the points they keep; ``beam_missing`` and ``cross_sensor``
+keep a share k of the rings, and class disagreements come in runs along a few rings, so the class
+agreement's binomial term counts k·n points (:func:`kept_ring_share`). Cameras under fog, snow and motion
 blur have their RGB changed, never their depth and class images.
 """
 
@@ -237,14 +239,35 @@ def _rig_noise(root: Path, thresholds: Thresholds) -> tuple[float, str]:
     return _preset_noise(manifest)
 
 
+def _manifest(root: Path) -> Any:
+    try:
+        return json.loads((root / "manifest.json").read_text())
+    except (OSError, ValueError):
+        return {}
+
+
 def _displacement(root: Path) -> float:
     """D (m): the displacement a point of the corpus at ``root`` may have by design, 3 standard
     deviations of its ``motion_blur`` vibration (:func:`vibration_std`; 0 without the condition)."""
-    try:
-        manifest = json.loads((root / "manifest.json").read_text())
-    except (OSError, ValueError):
-        return 0.0
-    return 3.0 * vibration_std(manifest)
+    return 3.0 * vibration_std(_manifest(root))
+
+
+def kept_ring_share(manifest: Any) -> float:
+    """k: the share of the rig's channels a corpus under ``beam_missing`` (its live channels) or
+    ``cross_sensor`` (its kept ones) still has, 1 without them. A class disagreement is not a lone point:
+    a moving agent at the sweep seam or a class boundary along a ring gives a run of them in a few rings
+    (on a nuScenes val corpus, 32 of the 38 disagreements of a camera lay in the 8 rings that
+    beam_missing:3 kept), so the agreement of a subset of the rings varies as a sample of rings: the gate
+    takes k·n points as the binomial term's sample size."""
+    conditions = manifest.get("conditions") if isinstance(manifest, dict) else None
+    k = 1.0
+    for c in conditions if isinstance(conditions, list) else []:
+        params = (c.get("params") or {}) if isinstance(c, dict) else {}
+        if c.get("name") == "beam_missing" and isinstance(params.get("dead_fraction"), int | float):
+            k *= 1.0 - float(params["dead_fraction"])
+        if c.get("name") == "cross_sensor" and isinstance(params.get("keep_channel_fraction"), int | float):
+            k *= float(params["keep_channel_fraction"])
+    return min(1.0, max(k, 1e-3))
 
 
 def vibration_std(manifest: Any) -> float:
@@ -401,9 +424,10 @@ def apply_gate(report: VerifyReport, thresholds: Thresholds, footprints: dict[st
             report.noise[0],
             f"{report.noise[1]}; motion_blur moves points by up to {100 * shift:.0f} cm",
         )
+    k = kept_ring_share(_manifest(report.root))
     for name, stats in report.consistency.items():
         n = int(stats.get("n_compared", 0))
-        limits = thresholds.limits(report.noise[0], footprints.get(name, 0.0), n, shift)
+        limits = thresholds.limits(report.noise[0], footprints.get(name, 0.0), max(1, round(k * n)), shift)
         judged = n >= thresholds.min_compared_points
         report.gate[name] = {"limits": limits, "judged": judged, "min_points": thresholds.min_compared_points}
         for check, limit in limits.items():

@@ -90,3 +90,15 @@ def test_gate_allows_the_motion_blur_displacement():
     assert clean["class-agreement"] - blurred["class-agreement"] == pytest.approx(
         K_CLASS * 0.3 / Z_NEAR_M, rel=0.01
     )
+
+
+def test_kept_ring_share_from_the_manifest():
+    from tolid_sim.verify import kept_ring_share
+
+    def share(*refs):
+        return kept_ring_share({"conditions": [ConditionRef(*r).record() for r in refs]})
+
+    assert share() == 1.0 and kept_ring_share({}) == 1.0
+    assert share(("beam_missing", 3)) == pytest.approx(0.25)
+    assert share(("cross_sensor", 2), ("beam_missing", 1)) == pytest.approx(0.5 * 0.75)
+    assert share(("fog", 3)) == 1.0
