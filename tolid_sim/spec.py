@@ -600,14 +600,18 @@ class ConditionEntry(_Strict):
     """One adverse condition of a rig (:mod:`tolid_sim.conditions`), written ``fog:2`` or
     ``{name: fog, severity: 2}``; severity 1 (light), 2 (moderate) or 3 (heavy)."""
 
-    name: str
-    severity: int
+    name: Annotated[str, Field(strict=True)]
+    severity: Annotated[int, Field(strict=True)]
 
     @model_validator(mode="before")
     @classmethod
     def _from_text(cls, data: Any) -> Any:
         from .conditions import parse_condition
 
+        if not isinstance(data, str | dict | ConditionEntry):
+            raise ValueError(
+                f"{data!r}: expected a condition as NAME:SEVERITY (e.g. fog:2) or {{name: fog, severity: 2}}"
+            )
         if isinstance(data, str):
             try:
                 ref = parse_condition(data, "condition")

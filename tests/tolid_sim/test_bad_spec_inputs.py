@@ -298,6 +298,54 @@ def test_echo_and_divergence_fields_rejected_naming_the_field(workdir, path, val
     assert _show(path) in line
 
 
+# A rig's conditions block (issue 16, Bad input): unknown names, severities outside 1-3, a condition given
+# twice, wrong shapes and a condition the rig cannot have: one line naming conditions.
+CONDITION_CASES: list[tuple[Any, str]] = [
+    (["haze:1"], "unknown condition 'haze'"),
+    (["fog:4"], "severity 4 of fog"),
+    (["fog:0"], "severity 0 of fog"),
+    (["fog"], "expected NAME:SEVERITY"),
+    (["fog:two"], "not a whole number"),
+    ([{"name": "fog"}], "missing required field"),
+    ([{"name": "fog", "severity": True}], "valid integer"),
+    ([{"name": "fog", "severity": 2, "level": "heavy"}], "unknown key"),
+    ([3], "expected a condition as NAME:SEVERITY"),
+    ("fog:2", "valid list"),
+    (["fog:1", "fog:2"], "fog:1 and fog:2 both given"),
+]
+
+
+@pytest.mark.parametrize(("value", "words"), CONDITION_CASES, ids=lambda x: str(x))
+def test_conditions_block_rejected_naming_it(workdir, value, words):
+    doc = _set(BASE, ("conditions",), value)
+    msg = _outcome(doc)
+    assert isinstance(msg, str), f"conditions = {value!r} silently accepted"
+    assert "conditions" in msg and words in msg, msg
+    _check_spec_fails(workdir, doc, words)
+
+
+def test_conditions_block_a_rig_cannot_have(workdir):
+    """cross_sensor:3 keeps a quarter of the channels: a 12-channel LiDAR would keep 3 of them."""
+    doc = _set(BASE, ("conditions",), ["cross_sensor:3"])
+    beams = doc["lidars"][0]["beams"]
+    beams["elevation_deg"] = beams["elevation_deg"][:12]
+    for key in ("azimuth_offset_deg", "time_offset_us", "origin_offset_m"):
+        beams.pop(key, None)
+    msg = _outcome(doc)
+    assert isinstance(msg, str) and "cross_sensor:3" in msg and "12 channels" in msg, msg
+    _check_spec_fails(workdir, doc, "already too small")
+    assert isinstance(_outcome(_set(doc, ("conditions",), ["cross_sensor:2"])), RigSpec)  # keeps 6
+
+
+def test_conditions_block_valid_forms():
+    for value in (["fog:2"], [{"name": "fog", "severity": 2}], ["fog:1", "snow:3"], []):
+        out = _outcome(_set(BASE, ("conditions",), value))
+        assert isinstance(out, RigSpec), out
+        assert [f"{c.name}:{c.severity}" for c in out.conditions] == [
+            v if isinstance(v, str) else f"{v['name']}:{v['severity']}" for v in value
+        ]
+
+
 def test_echo_and_divergence_fields_in_bounds_still_valid():
     """The bounds themselves are accepted: the cases above fail for their value only."""
     for path, value in [
