@@ -46,12 +46,27 @@ Effects, in the order they are applied (all in linear light: the sRGB image is d
    ``f |Delta_perp| / z``; the blur gathers at the receiving pixel's depth (a near object's edge blurs
    into itself, not over the background), and flakes blur with the surface behind them. The average is
    that of the bilinear image along the path: exact (a 3 x 3 stencil, :func:`shake_blur`) for paths
-   within 2 px in x and in y, which at the presets' shakes is all but the nearest surfaces; longer paths
-   are sampled every half pixel of their own length.
+   within 2 px in x and in y (most of a frame's at the presets' shakes; a 2-3 sigma shake puts up to
+   about half of the surface pixels of the urban frames beyond), and longer paths are sampled every half
+   pixel of their own length.
 
 The order is that of the light's path: fog acts on the scene behind the flakes (a flake is fogged at its
 own, shorter range), the flakes lie in front of everything they cover, and the camera's motion smears
 the whole image formed during the exposure, flakes and fog included.
+
+Cost: the image is held as three float32 channel planes and every effect works on blocks of
+:data:`BLOCK_ROWS` rows (cache-sized, no image-sized temporaries); the blur's exact stencil replaces
+sampling for paths within 2 px, and a longer path is sampled by its own length (the first version
+sampled every pixel at the count of the frame's longest path); the flakes behind the camera are culled
+before projection and every stamp is accumulated on one padded canvas. Measured 2026-12-24 side by side
+with the first version (interleaved, min of 2 runs, one core per image, the shared 2-core machine under
+a load of 3-4; :meth:`CameraEffects.apply` with sRGB decode and encode, on the six nuScenes cameras of
+urban at 1600 x 900, two draws each), median per image, old / new: fog 56-59 / 31-38 ms (1.6-1.7x),
+snow 440-490 / 72-99 ms (5-6x), motion blur 580-770 / 65-94 ms (8-9x; 250 ms at most, for a shake that
+blurs most of the near road beyond 2 px). The draws are unchanged; fog and snow images differ from the
+first version's by at most one sRGB level; blurred ones by up to ~0.015 (linear light) where a path is
+longer than 2 px, as far as either version's sampling is from the exact mean (both measured against
+2000 samples per path).
 
 Conditions with nothing to do here: ``wet_ground``, ``incomplete_echo`` and snow on the ground change the
 world (:mod:`tolid_sim.conditions.world`: wet road material, dark paint, snow-covered ground colour),
@@ -180,8 +195,8 @@ of its own length, plus one: every path up to 47 px is sampled at least every ha
 
 SAMPLES_PER_PX = 2.0
 """Samples per pixel of a long blur path (ours: at half-pixel spacing the mean of the bilinear image along
-the path is within ~0.01 of its exact value (linear light, 1 = white) on the nuScenes urban frames; at
-one per pixel, up to ~0.02)."""
+the path is within ~0.015 of its exact value (linear light, 1 = white) on the nuScenes urban frames, as
+the first version's sampling was; at one per pixel, up to ~0.02)."""
 
 
 # --- snowfall ---------------------------------------------------------------------------------------
@@ -545,7 +560,7 @@ def _draw_flakes(
 
 # --- motion blur ------------------------------------------------------------------------------------
 
-PATH_CHUNK = 1 << 16
+PATH_CHUNK = 1 << 14
 """Pixels whose long paths are sampled per vectorised step (ours: keeps the step's arrays cache-sized)."""
 
 
@@ -555,16 +570,7 @@ def shake_blur(
     """Average of the image along each surface point's path as the camera moves by ``s Delta``,
     s uniform in [-1/2, 1/2] (module docstring, effect 3); pixels with no surface do not move.
     ``lin`` (H, W, 3) linear light; ``rays`` (2, H, W) x/z, y/z as :func:`_rays`; ``shake_world`` (3,) m,
-    world frame. A new (H, W, 3) float32 image."""
-    img = _shake_blur(_planes(lin), frame, np.asarray(depth, dtype=np.float32), rays, shake_world)
-    return np.moveaxis(img, 0, -1)
-
-
-def _shake_blur(
-    src: np.ndarray, frame: CameraFrame, depth: np.ndarray, rays: np.ndarray, shake_world: np.ndarray
-) -> np.ndarray:
-    """:func:`shake_blur` of the (3, H, W) float32 ``src``: a new (3, H, W) image, or ``src`` itself when
-    nothing moves.
+    world frame. A new (H, W, 3) float32 image.
 
     A pixel's path runs from ``p - d/2`` to ``p + d/2``, ``d = z [K00 (x dz - dx) + K01 (y dz - dy),
     K11 (y dz - dy)] / (z^2 - dz^2/4)`` the image motion of its surface point (ray (x, y, 1), depth z) over
@@ -575,6 +581,15 @@ def _shake_blur(
     ``d`` ``ab/24`` each (``a = |d_x|``, ``b = |d_y|``). Longer paths average the bilinear image at
     ``ceil(2 |d|) + 1`` points (:data:`SAMPLES_PER_PX`, at most :data:`MAX_BLUR_SAMPLES`) evenly spaced
     along their own length."""
+    img = _shake_blur(_planes(lin), frame, np.asarray(depth, dtype=np.float32), rays, shake_world)
+    return np.moveaxis(img, 0, -1)
+
+
+def _shake_blur(
+    src: np.ndarray, frame: CameraFrame, depth: np.ndarray, rays: np.ndarray, shake_world: np.ndarray
+) -> np.ndarray:
+    """:func:`shake_blur` of the (3, H, W) float32 ``src`` (its stencil and sampling): a new (3, H, W)
+    image, or ``src`` itself when nothing moves."""
     W, H = frame.size
     delta = frame.T_world_from_cam[:3, :3].T @ np.asarray(shake_world, dtype=np.float64)  # camera frame
     if not np.any(delta) or not np.any(depth > 0):
