@@ -21,7 +21,13 @@ from typing import NamedTuple
 import numpy as np
 
 from .jit import njit
-from .realism import NOISE_CONSTANT, RealismModel, intensity_and_keep_one, range_noise_factor, received_power
+from .realism import (
+    NOISE_CONSTANT,
+    RealismModel,
+    intensity_and_survives,
+    range_noise_factor,
+    received_power,
+)
 from .weather import AIR_REFRACTIVE_INDEX, flake_step, fresnel_reflectance
 
 _TOL = 1e-6  # rad, slack of the angular culling tests
@@ -237,10 +243,10 @@ def _detect(
                 why = 1
             continue
         g = cg[rep]
-        i_unit, p_keep = intensity_and_keep_one(
-            realism, float(r), cc[rep], geom_reflectivity[g], geom_retro[g], min(ew[e], 1.0)
+        i_unit, kept = intensity_and_survives(
+            realism, u, float(r), cc[rep], geom_reflectivity[g], geom_retro[g], min(ew[e], 1.0)
         )
-        if use_drop and not u < p_keep:
+        if use_drop and not kept:
             if why == 0:
                 why, dropped = 2, e
             continue
@@ -590,10 +596,11 @@ def _sweep_returns_core(
                 if not (r >= range_min and r <= range_max and r > 0):
                     n_out += 1
                 else:
-                    i1, p_keep = intensity_and_keep_one(
-                        realism, float(r), c1, geom_reflectivity[g1], geom_retro[g1], 1.0
+                    u = float(drop_uniforms[b]) if use_drop else 0.0
+                    i1, kept = intensity_and_survives(
+                        realism, u, float(r), c1, geom_reflectivity[g1], geom_retro[g1], 1.0
                     )
-                    if use_drop and not drop_uniforms[b] < p_keep:
+                    if use_drop and not kept:
                         n_drop += 1
                         drop_r[n_lost], drop_c[n_lost] = r0, c1
                         n_lost += 1

@@ -1,8 +1,9 @@
 """Sensor realism: range noise, intensity and ray drop, as compiled per-return formulas.
 
-Intensity and drop are a numba function of one return (:func:`intensity_and_keep_one`), called by
-the sweep kernel (:mod:`.kernels`) inside its loop over rays; the array functions below apply the
-same compiled code to arrays (for inspection and tests). Range noise is drawn for the whole sweep
+Intensity and drop are a numba function of one return (:func:`intensity_and_keep_one`; the sweep
+kernel, :mod:`.kernels`, calls :func:`intensity_and_survives`, the same decision against its uniform
+without most of the physical drop's pows) inside its loop over rays; the array functions below apply
+the same compiled code to arrays (for inspection and tests). Range noise is drawn for the whole sweep
 grid at once (vectorised Box-Muller) as unit-free N(0, ``range_std_m``²) values that the kernel scales
 per return by :func:`range_noise_factor`. Nothing draws random numbers except through the ``rng``
 passed to the ``draw_*`` functions, so the same seed gives the same sweep.
@@ -216,6 +217,42 @@ def calibrated_reflectivity(reflectivity: float, retro: float, cos_incidence: fl
 
 
 @njit
+def _intensity_and_keep_parts(
+    m: RealismModel, dist: float, cos_incidence: float, reflectivity: float, retro: float, weight: float
+) -> tuple[float, float, float]:
+    """(unit intensity, p, ratio) of :func:`intensity_and_keep_one`: its keep probability is p when
+    ``ratio`` < 0, else p / (1 + ratio^sharpness) (the physical drop's logistic, p = ``keep_rate``)."""
+    i_code, d_code, a = m.intensity_code, m.drop_code, m.attenuation
+    d = max(dist, 1e-6)
+    power = 0.0  # w·(ρ + g)·|cos θ|·exp(−2a·d), needed by the physical models only
+    if i_code == INTENSITY_PHYSICAL or d_code == DROP_PHYSICAL:
+        power = _echo_power(m, d, cos_incidence, reflectivity, retro, weight)
+    if i_code == INTENSITY_CARLA:
+        inten = float(math.exp(np.float32(-a * dist)))
+    elif i_code == INTENSITY_CALIBRATED:
+        inten = calibrated_reflectivity(reflectivity, retro, cos_incidence, weight) / CALIBRATED_MAX
+    else:
+        inten = power
+    inten = min(max(inten, 0.0), 1.0)
+    if d_code == DROP_NONE:
+        return inten, 1.0, -1.0
+    base = m.keep_rate
+    if d_code == DROP_CARLA:
+        if inten < m.intensity_limit:
+            return inten, base * min(max(m.low_slope * inten + m.low_offset, 0.0), 1.0), -1.0
+        return inten, base, -1.0
+    if not power > 0.0:  # SNR = power / d² is 0
+        return inten, 0.0, -1.0
+    noise_floor = m.snr_threshold * d * d  # threshold / SNR = threshold · d² / power
+    if m.sharpness == 1.0:
+        return inten, base * power / (power + noise_floor), -1.0
+    ratio = noise_floor / power  # threshold / SNR
+    if ratio < m.certain_below:  # ratio^(1/softness) < 1e-16: 1 + it is exactly 1.0, skip the pow
+        return inten, base, -1.0
+    return inten, base, ratio
+
+
+@njit
 def intensity_and_keep_one(
     m: RealismModel,
     dist: float,
@@ -232,35 +269,60 @@ def intensity_and_keep_one(
 
     The power (:func:`_echo_power`) is evaluated once, shared by the physical intensity and the
     physical SNR."""
-    i_code, d_code, a = m.intensity_code, m.drop_code, m.attenuation
-    d = max(dist, 1e-6)
-    power = 0.0  # w·(ρ + g)·|cos θ|·exp(−2a·d), needed by the physical models only
-    if i_code == INTENSITY_PHYSICAL or d_code == DROP_PHYSICAL:
-        power = _echo_power(m, d, cos_incidence, reflectivity, retro, weight)
-    if i_code == INTENSITY_CARLA:
-        inten = float(math.exp(np.float32(-a * dist)))
-    elif i_code == INTENSITY_CALIBRATED:
-        inten = calibrated_reflectivity(reflectivity, retro, cos_incidence, weight) / CALIBRATED_MAX
-    else:
-        inten = power
-    inten = min(max(inten, 0.0), 1.0)
-    if d_code == DROP_NONE:
-        return inten, 1.0
-    base = m.keep_rate
-    if d_code == DROP_CARLA:
-        if inten < m.intensity_limit:
-            return inten, base * min(max(m.low_slope * inten + m.low_offset, 0.0), 1.0)
-        return inten, base
-    if not power > 0.0:  # SNR = power / d² is 0
-        return inten, 0.0
-    noise_floor = m.snr_threshold * d * d  # threshold / SNR = threshold · d² / power
-    if m.sharpness == 1.0:
-        return inten, base * power / (power + noise_floor)
-    ratio = noise_floor / power  # threshold / SNR
-    if ratio < m.certain_below:  # ratio^(1/softness) < 1e-16: 1 + it is exactly 1.0, skip the pow
-        return inten, base
+    inten, p, ratio = _intensity_and_keep_parts(m, dist, cos_incidence, reflectivity, retro, weight)
+    if ratio < 0.0:
+        return inten, p
     # (threshold / SNR)^(1/softness) may overflow to inf: a sure drop, as it should be
-    return inten, base / (1.0 + ratio**m.sharpness)
+    return inten, p / (1.0 + ratio**m.sharpness)
+
+
+@njit
+def intensity_and_survives(
+    m: RealismModel,
+    u: float,
+    dist: float,
+    cos_incidence: float,
+    reflectivity: float,
+    retro: float = 0.0,
+    weight: float = 1.0,
+) -> tuple[float, bool]:
+    """(unit intensity, ``u < keep``) for the echo and ``keep`` of :func:`intensity_and_keep_one`, bit
+    for bit the same decision for a uniform ``u`` in [0, 1], with the physical drop's power
+    ratio^(1/softness) evaluated only where :func:`logistic_survives` cannot decide without it."""
+    inten, p, ratio = _intensity_and_keep_parts(m, dist, cos_incidence, reflectivity, retro, weight)
+    if ratio < 0.0:
+        return inten, u < p
+    return inten, logistic_survives(u, p, ratio, m.sharpness)
+
+
+_BRACKET_MARGIN = 1e-9
+"""Relative slack of :func:`logistic_survives`'s bracket tests: far above the rounding of its few
+products (n + 1 of them, about 1e-16 each) and of the exact expression (a few ulp)."""
+
+
+@njit
+def logistic_survives(u: float, base: float, ratio: float, sharpness: float) -> bool:
+    """``u < base / (1.0 + ratio**sharpness)`` exactly as float64 evaluates it, for ``u`` in [0, 1],
+    ``base`` in [0, 1] and ``ratio`` > 0, with the pow evaluated only where a bracket cannot decide:
+    with n = floor(sharpness) < 32, ratio^sharpness lies between ratio^n and ratio^(n + 1) (products,
+    no pow), so u·(1 + either) against ``base`` (with :data:`_BRACKET_MARGIN`) settles it unless u lies
+    between the two thresholds they give (near the logistic's middle, or a NaN product)."""
+    if sharpness < 32.0:
+        n = int(sharpness)
+        lo, sq = 1.0, ratio
+        while n > 0:  # lo = ratio^n by squaring
+            if n & 1:
+                lo *= sq
+            sq *= sq
+            n >>= 1
+        hi = lo * ratio
+        if ratio < 1.0:
+            lo, hi = hi, lo
+        if u * (1.0 + lo) > base * (1.0 + _BRACKET_MARGIN):
+            return False  # u above base / (1 + lo) >= the keep probability
+        if u * (1.0 + hi) < base * (1.0 - _BRACKET_MARGIN):
+            return True  # u below base / (1 + hi) <= the keep probability
+    return u < base / (1.0 + ratio**sharpness)
 
 
 def draw_noise_uniforms(n: int, std: float, rng: np.random.Generator) -> np.ndarray | None:

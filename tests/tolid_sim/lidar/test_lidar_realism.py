@@ -161,6 +161,51 @@ def test_physical_keep_probability_is_the_logistic_of_the_log_snr_ratio(softness
     assert np.all(realism.keep_probability(model, drop, d, cos * 0, refl) == 0)  # no power: dropped
 
 
+def test_logistic_survives_decides_as_the_expression_bit_for_bit() -> None:
+    """The sweep kernel's drop test (no pow where a bracket decides) gives u < base / (1 + ratio^s)
+    exactly, for uniforms anywhere, at the float32 neighbours of the threshold itself, at 0, and for
+    ratios from 1e-300 to 1e300, 0, the smallest subnormal and inf; and intensity_and_survives agrees
+    with intensity_and_keep_one on the physical drop's whole range."""
+    from numba import njit
+
+    from tolid_sim.lidar import realism
+    from tolid_sim.spec import Drop, Intensity
+
+    @njit
+    def mismatches(u, base, ratio, s):  # type: ignore[no-untyped-def]
+        bad = 0
+        for i in range(u.shape[0]):
+            if realism.logistic_survives(u[i], base[i], ratio[i], s[i]) != (
+                u[i] < base[i] / (1.0 + ratio[i] ** s[i])
+            ):
+                bad += 1
+        return bad
+
+    rng = np.random.default_rng(2)
+    n = 400_000
+    base = rng.choice([0.98, 1.0, 0.5, 0.0], n)
+    s = rng.choice([1 / 0.135, 1.5, 2.0, 7.0, 31.9, 40.0, 0.1], n)
+    with np.errstate(all="ignore"):
+        for ratio in (
+            np.exp(rng.uniform(-690, 690, n)),
+            np.exp(rng.uniform(-3, 3, n)),
+            rng.choice([0.0, 5e-324, 1e-310, np.inf, 1.0, 1e300, 1e-300], n),
+        ):
+            p = base / (1 + ratio**s)
+            at = p.astype(np.float32)
+            for u in (rng.random(n, dtype=np.float32), at, np.nextafter(at, np.float32(2)), np.zeros(n), p):
+                assert mismatches(u.astype(np.float64), base, ratio, s) == 0
+    m = realism.realism_model(
+        Intensity(model="physical"),
+        Drop(model="physical", general_rate=0.02, snr_threshold=4e-5, softness=0.135),
+    )
+    d = rng.uniform(0.5, 300.0, 20_000)
+    cos, u = rng.uniform(0.0, 1.0, 20_000), rng.random(20_000, dtype=np.float32).astype(np.float64)
+    for i in range(d.size):
+        inten, keep = realism.intensity_and_keep_one(m, d[i], cos[i], 0.3, 0.0, 1.0)
+        assert realism.intensity_and_survives(m, u[i], d[i], cos[i], 0.3, 0.0, 1.0) == (inten, u[i] < keep)
+
+
 def test_carla_keep_probability_reads_the_sweep_intensity() -> None:
     from tolid_sim.lidar import realism
     from tolid_sim.spec import Drop, Intensity
