@@ -330,10 +330,10 @@ class EmbreeBackend:
                 front = (dist.copy(), geom.copy(), ng.copy())
         else:  # first hit on anything; the opaque one behind it re-traced where that is transmissive
             front = self._static_all.trace(org, dirs_w, tfar, pool)
-            dist, geom, ng = (a.copy() for a in front)
-            sub = np.flatnonzero(self._transmissive_hit(geom))
+            dist, geom, ng, sub = kernels.behind_copies(*front, self._trans_geom)
             if sub.size:
-                dist[sub], geom[sub], ng[sub] = self._static.trace(org[sub], dirs_w[sub], tfar[sub], pool)
+                behind = self._static.trace(*kernels.gather_rays(org, dirs_w, tfar, sub), pool)
+                kernels.scatter_hits(dist, geom, ng, sub, *behind)
         if self._movers:
             self._cast_groups(rays, dist, geom, ng, front, pool)
         if front is None:
@@ -439,15 +439,12 @@ class EmbreeBackend:
         d_h, g_h, n_h = scene.trace(org, d_l, limit, pool)
         if front is not None:  # the first hit on anything, then the opaque one behind it
             kernels.merge_mover_hits(*front, ray, pair, t0, d_h, g_h, n_h, P_pair)
-            sub = np.flatnonzero(self._transmissive_hit(g_h))
+            sub = kernels.transmissive_rays(g_h, self._trans_geom)
             if sub.size:
                 d_h, g_h, n_h = d_h.copy(), g_h.copy(), n_h.copy()
-                d_h[sub], g_h[sub], n_h[sub] = self._mover_scene.trace(org[sub], d_l[sub], limit[sub], pool)
+                behind = self._mover_scene.trace(*kernels.gather_rays(org, d_l, limit, sub), pool)
+                kernels.scatter_hits(d_h, g_h, n_h, sub, *behind)
         kernels.merge_mover_hits(dist, geom, ng, ray, pair, t0, d_h, g_h, n_h, P_pair)
-
-    def _transmissive_hit(self, geom: np.ndarray) -> np.ndarray:
-        """(n,) bool: hits (geom ids, -1 a miss) on a transmissive geom."""
-        return (geom >= 0) & self._trans_geom[np.maximum(geom, 0)]
 
     def ego_distances(self, rays: SweepRays) -> np.ndarray:
         """(C, M) distance from each ray's origin to the ego body along the ray (inf if never), cached."""

@@ -877,8 +877,7 @@ def mover_rays(
             if d_static < near[q]:
                 continue
             if check_az:
-                a = column_azimuth[k] + ray_azimuth_offset[m] - alpha[q]
-                a = (a + math.pi) % (2 * math.pi) - math.pi
+                a = _wrap_pi(column_azimuth[k] + ray_azimuth_offset[m] - alpha[q])
                 if abs(a) > half_w[q] + _TOL:
                     continue
             if per_ray_origin:
@@ -937,6 +936,16 @@ def merge_mover_hits(
 
 
 @njit
+def _wrap_pi(a: float) -> float:
+    """``(a + math.pi) % (2 * math.pi) - math.pi`` bit for bit (the angle ``a`` wrapped to [-π, π)),
+    the float modulo (a libm fmod) skipped where a + π already lies in [0, 2π) and it changes nothing."""
+    x = a + math.pi
+    if not (0.0 <= x < 2 * math.pi):
+        x = x % (2 * math.pi)
+    return x - math.pi
+
+
+@njit
 def _cone(
     px: float,
     py: float,
@@ -967,7 +976,7 @@ def _cone(
         half_w = math.pi
     else:
         half_w = math.asin(min(max(math.sin(beta) / max(math.cos(elev), 1e-9), 0.0), 1.0))
-    d_az = (az_mid + off_mid - alpha + math.pi) % (2 * math.pi) - math.pi
+    d_az = _wrap_pi(az_mid + off_mid - alpha)
     cand = inside or (
         abs(d_az) <= half_w + az_half + off_half + _TOL
         and el_max >= elev - beta - _TOL
@@ -1225,3 +1234,71 @@ def hit_geoms(prim: np.ndarray, tfar: np.ndarray, geom_of_prim: np.ndarray) -> n
         else:
             out[i] = geom_of_prim[p]
     return out
+
+
+@njit
+def transmissive_rays(geom: np.ndarray, transmissive: np.ndarray) -> np.ndarray:
+    """(n,) int64 indices, ascending, of the rays whose hit ``geom (R,)`` (int, -1 a miss) is a geom
+    flagged in ``transmissive (G,) bool``."""
+    out = np.empty(geom.shape[0], np.int64)
+    n = 0
+    for i in range(geom.shape[0]):
+        g = geom[i]
+        if g >= 0 and transmissive[g]:
+            out[n] = i
+            n += 1
+    return out[:n].copy()
+
+
+@njit
+def behind_copies(dist: np.ndarray, geom: np.ndarray, normal: np.ndarray, transmissive: np.ndarray):  # type: ignore[no-untyped-def]
+    """(copies of ``dist (R,)``, ``geom (R,)``, ``normal (R, 3)``; :func:`transmissive_rays` of ``geom``)
+    in one pass: the first hits as the start of the hits behind transmissive surfaces, and the rays
+    whose first hit is one (to be re-traced)."""
+    R = geom.shape[0]
+    d2 = np.empty_like(dist)
+    g2 = np.empty_like(geom)
+    n2 = np.empty_like(normal)
+    sub = np.empty(R, np.int64)
+    n = 0
+    for i in range(R):
+        g = geom[i]
+        d2[i], g2[i] = dist[i], g
+        n2[i, 0], n2[i, 1], n2[i, 2] = normal[i, 0], normal[i, 1], normal[i, 2]
+        if g >= 0 and transmissive[g]:
+            sub[n] = i
+            n += 1
+    return d2, g2, n2, sub[:n].copy()
+
+
+@njit
+def gather_rays(org: np.ndarray, dirs: np.ndarray, far: np.ndarray, sub: np.ndarray):  # type: ignore[no-untyped-def]
+    """(org[sub], dirs[sub], far[sub]) of rays ``org``/``dirs (R, 3)`` float32 and ``far (R,)`` float32:
+    the rows ``sub (n,)`` as new contiguous arrays (numpy's fancy indexing of rows, ~10x faster)."""
+    n = sub.shape[0]
+    o = np.empty((n, 3), np.float32)
+    d = np.empty((n, 3), np.float32)
+    f = np.empty(n, np.float32)
+    for i in range(n):
+        r = sub[i]
+        o[i, 0], o[i, 1], o[i, 2] = org[r, 0], org[r, 1], org[r, 2]
+        d[i, 0], d[i, 1], d[i, 2] = dirs[r, 0], dirs[r, 1], dirs[r, 2]
+        f[i] = far[r]
+    return o, d, f
+
+
+@njit
+def scatter_hits(
+    dist: np.ndarray,
+    geom: np.ndarray,
+    normal: np.ndarray,
+    sub: np.ndarray,
+    d: np.ndarray,
+    g: np.ndarray,
+    n: np.ndarray,
+) -> None:
+    """``dist[sub], geom[sub], normal[sub] = d, g, n`` in place (``normal``/``n`` rows of 3)."""
+    for i in range(sub.shape[0]):
+        r = sub[i]
+        dist[r], geom[r] = d[i], g[i]
+        normal[r, 0], normal[r, 1], normal[r, 2] = n[i, 0], n[i, 1], n[i, 2]
