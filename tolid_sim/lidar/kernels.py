@@ -20,7 +20,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .jit import njit
+from .jit import njit, njit_inline
 from .realism import (
     NOISE_CONSTANT,
     RealismModel,
@@ -61,7 +61,7 @@ MAX_ECHO_CANDIDATES = 64
 """At most this many sub-ray echoes per beam (2 per sub-ray); ``MAX_SUBRAYS`` stays below half of it."""
 
 
-@njit
+@njit_inline
 def _beam_candidates(
     b: int,
     S: int,
@@ -135,7 +135,7 @@ def _beam_candidates(
     return n, ego_first
 
 
-@njit
+@njit_inline
 def _cos_incidence(normal: np.ndarray, dirs_world: np.ndarray, w: int) -> float:
     """|cos| of the angle between ray ``w`` and its (not unit) surface normal."""
     nx, ny, nz = float(normal[w, 0]), float(normal[w, 1]), float(normal[w, 2])
@@ -144,7 +144,7 @@ def _cos_incidence(normal: np.ndarray, dirs_world: np.ndarray, w: int) -> float:
     return abs(dot) / max(nn, 1e-30)
 
 
-@njit
+@njit_inline
 def _echoes(
     n: int,
     cd: np.ndarray,
@@ -206,7 +206,7 @@ def _echoes(
     return m
 
 
-@njit
+@njit_inline
 def _detect(
     order: np.ndarray,
     n_echo: int,
@@ -254,7 +254,7 @@ def _detect(
     return (-2 - dropped if why == 2 else -1), 0.0, 0.0, why
 
 
-@njit
+@njit_inline
 def _priority(mode_last: bool, n_echo: int, ed: np.ndarray, ep: np.ndarray, out: np.ndarray) -> None:
     """Echo ids in reporting priority: most power first (strongest), or farthest first (last)."""
     for i in range(n_echo):
@@ -323,7 +323,7 @@ def no_conditions() -> ConditionInputs:
 NO_CONDITIONS = no_conditions()
 
 
-@njit
+@njit_inline
 def _beam_conditioned(
     b: int, S: int, geom: np.ndarray, use_fog: bool, use_snow: bool, geom_wet: np.ndarray
 ) -> bool:
@@ -797,7 +797,7 @@ def _assemble(
     )  # fmt: skip
 
 
-@njit
+@njit_inline
 def _body_frame_origin(
     origin_world: np.ndarray, i: int, P: np.ndarray, body_centre: np.ndarray, g: int, o: np.ndarray
 ) -> None:
@@ -985,7 +985,7 @@ def _cone(
     return cand, elev, alpha, beta, half_w, inside
 
 
-@njit
+@njit_inline
 def _bisect(a: np.ndarray, x: float, right: bool) -> int:
     """``np.searchsorted(a, x, "right" if right else "left")`` for sorted ``a``."""
     lo, hi = 0, a.shape[0]
@@ -998,7 +998,7 @@ def _bisect(a: np.ndarray, x: float, right: bool) -> int:
     return lo
 
 
-@njit
+@njit_inline
 def _rotation_angle(Ra: np.ndarray, Rb: np.ndarray) -> float:
     """Angle (rad) of the rotation between the 3 × 3 blocks of ``Ra`` and ``Rb``."""
     tr = 0.0
