@@ -18,5 +18,7 @@ njit = functools.partial(numba.njit, cache=True, nogil=True, error_model="numpy"
 njit_inline = functools.partial(njit, inline="always")
 """``@njit`` inlined into its callers at numba's IR level: a helper called per ray with array arguments
 otherwise costs an atomic reference-count increment and decrement per array and call (``NRT_incref``/
-``NRT_decref``, opaque to LLVM); perf showed them at ~20 % of the sweep kernel's samples (pandaset64),
-and inlining the per-beam helpers removed part of that (the same arithmetic, so the same bits)."""
+``NRT_decref``, opaque to LLVM); perf showed them at ~20 % of the sweep kernel's samples (pandaset64).
+Inlining removes them where numba's reference-count pruning then pairs them up (the same arithmetic, so
+the same bits); where it does not (a helper with a loop, called in a loop), give the helper scalars
+only, as :func:`.kernels._try_echo`."""

@@ -206,52 +206,34 @@ def _echoes(
     return m
 
 
-@njit_inline
-def _detect(
-    order: np.ndarray,
-    n_echo: int,
-    skip: int,
-    ed: np.ndarray,
-    ew: np.ndarray,
-    er: np.ndarray,
-    cc: np.ndarray,
-    cg: np.ndarray,
+@njit
+def _try_echo(
+    realism: RealismModel,
+    dist: float,
+    weight: float,
+    power: float,
+    cos_inc: float,
+    reflectivity: float,
+    retro: float,
     noise: float,
-    ep: np.ndarray,
     u: float,
     use_drop: bool,
     range_min: float,
     range_max: float,
-    realism: RealismModel,
-    geom_reflectivity: np.ndarray,
-    geom_retro: np.ndarray,
-) -> tuple[int, float, float, int]:
-    """The first echo in priority ``order`` (echo ids) other than ``skip`` that is in range after noise
-    and survives the drop (uniform ``u``): (echo id or -1, measured range, unit intensity, why none:
-    1 the first candidate was out of range, 2 it was dropped; with why 2 and no echo, the dropped
-    echo's id is returned as -2 - id)."""
-    why = 0
-    dropped = -1
-    for q in range(n_echo):
-        e = order[q]
-        if e == skip:
-            continue
-        rep = er[e]
-        r = np.float32(ed[e] + noise * range_noise_factor(realism, ep[e]))
-        if not (r >= range_min and r <= range_max and r > 0):
-            if why == 0:
-                why = 1
-            continue
-        g = cg[rep]
-        i_unit, kept = intensity_and_survives(
-            realism, u, float(r), cc[rep], geom_reflectivity[g], geom_retro[g], min(ew[e], 1.0)
-        )
-        if use_drop and not kept:
-            if why == 0:
-                why, dropped = 2, e
-            continue
-        return e, float(r), i_unit, 0
-    return (-2 - dropped if why == 2 else -1), 0.0, 0.0, why
+) -> tuple[int, float, float]:
+    """One echo's detection: (0 reported, 1 out of range after noise, 2 dropped (uniform ``u``); its
+    measured range; its unit intensity) for an echo at ``dist`` of share ``weight`` and received power
+    ``power``, its representative candidate's incidence and surface. Scalars only: the kernel's loops
+    over echoes call it without the reference counting that array arguments of a helper cost."""
+    r = np.float32(dist + noise * range_noise_factor(realism, power))
+    if not (r >= range_min and r <= range_max and r > 0):
+        return 1, 0.0, 0.0
+    i_unit, kept = intensity_and_survives(
+        realism, u, float(r), cos_inc, reflectivity, retro, min(weight, 1.0)
+    )
+    if use_drop and not kept:
+        return 2, 0.0, 0.0
+    return 0, float(r), i_unit
 
 
 @njit_inline
@@ -635,10 +617,26 @@ def _sweep_returns_core(
                 _priority(return_mode == RETURN_LAST, n_echo, ed, ep, order)
                 nz = float(noise[b]) if use_noise else 0.0
                 u = float(drop_uniforms[b]) if use_drop else 0.0
-                e1, r1, i1, why = _detect(
-                    order, n_echo, -1, ed, ew, er, cc, cg, nz, ep, u, use_drop, range_min, range_max,
-                    realism, geom_reflectivity, geom_retro,
-                )  # fmt: skip
+                # the first echo in priority order that is in range after noise and survives the drop;
+                # why none: 1 the first tried was out of range, 2 it was dropped (e1 = -2 - its id)
+                e1, r1, i1, why, dropped = -1, 0.0, 0.0, 0, -1
+                for q in range(n_echo):
+                    e = order[q]
+                    rep = er[e]
+                    g = cg[rep]
+                    st, rr, ii = _try_echo(
+                        realism, ed[e], ew[e], ep[e], cc[rep], geom_reflectivity[g], geom_retro[g], nz, u,
+                        use_drop, range_min, range_max,
+                    )  # fmt: skip
+                    if st == 0:
+                        e1, r1, i1 = e, rr, ii
+                        break
+                    if why == 0:
+                        why, dropped = st, e
+                if e1 >= 0:
+                    why = 0
+                elif why == 2:
+                    e1 = -2 - dropped
                 if e1 < 0:
                     if why == 1:
                         n_out += 1
@@ -672,10 +670,20 @@ def _sweep_returns_core(
                             n_try = n_echo
                         nz2 = float(noise2[b]) if noise2.shape[0] > 0 else 0.0
                         u2 = float(drop2[b]) if drop2.shape[0] > 0 else 0.0
-                        e2, r2, i2, _ = _detect(
-                            order, n_try, e1, ed, ew, er, cc, cg, nz2, ep, u2, use_drop, range_min, range_max,
-                            realism, geom_reflectivity, geom_retro,
-                        )  # fmt: skip
+                        e2, r2, i2 = -1, 0.0, 0.0  # the same among n_try in ``order``, other than e1
+                        for q in range(n_try):
+                            e = order[q]
+                            if e == e1:
+                                continue
+                            rep = er[e]
+                            g = cg[rep]
+                            st, rr, ii = _try_echo(
+                                realism, ed[e], ew[e], ep[e], cc[rep], geom_reflectivity[g], geom_retro[g],
+                                nz2, u2, use_drop, range_min, range_max,
+                            )  # fmt: skip
+                            if st == 0:
+                                e2, r2, i2 = e, rr, ii
+                                break
                         if e2 >= 0:
                             rep2 = er[e2]
                             slot_r[b, 1], slot_i[b, 1], slot_g[b, 1], slot_s[b, 1] = (
