@@ -20,8 +20,14 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .jit import njit
-from .realism import NOISE_CONSTANT, RealismModel, intensity_and_keep_one, range_noise_factor, received_power
+from .jit import njit, njit_inline
+from .realism import (
+    NOISE_CONSTANT,
+    RealismModel,
+    intensity_and_survives,
+    range_noise_factor,
+    received_power,
+)
 from .weather import AIR_REFRACTIVE_INDEX, flake_step, fresnel_reflectance
 
 _TOL = 1e-6  # rad, slack of the angular culling tests
@@ -55,7 +61,7 @@ MAX_ECHO_CANDIDATES = 64
 """At most this many sub-ray echoes per beam (2 per sub-ray); ``MAX_SUBRAYS`` stays below half of it."""
 
 
-@njit
+@njit_inline
 def _beam_candidates(
     b: int,
     S: int,
@@ -129,7 +135,7 @@ def _beam_candidates(
     return n, ego_first
 
 
-@njit
+@njit_inline
 def _cos_incidence(normal: np.ndarray, dirs_world: np.ndarray, w: int) -> float:
     """|cos| of the angle between ray ``w`` and its (not unit) surface normal."""
     nx, ny, nz = float(normal[w, 0]), float(normal[w, 1]), float(normal[w, 2])
@@ -138,7 +144,7 @@ def _cos_incidence(normal: np.ndarray, dirs_world: np.ndarray, w: int) -> float:
     return abs(dot) / max(nn, 1e-30)
 
 
-@njit
+@njit_inline
 def _echoes(
     n: int,
     cd: np.ndarray,
@@ -201,54 +207,36 @@ def _echoes(
 
 
 @njit
-def _detect(
-    order: np.ndarray,
-    n_echo: int,
-    skip: int,
-    ed: np.ndarray,
-    ew: np.ndarray,
-    er: np.ndarray,
-    cc: np.ndarray,
-    cg: np.ndarray,
+def _try_echo(
+    realism: RealismModel,
+    dist: float,
+    weight: float,
+    power: float,
+    cos_inc: float,
+    reflectivity: float,
+    retro: float,
     noise: float,
-    ep: np.ndarray,
     u: float,
     use_drop: bool,
     range_min: float,
     range_max: float,
-    realism: RealismModel,
-    geom_reflectivity: np.ndarray,
-    geom_retro: np.ndarray,
-) -> tuple[int, float, float, int]:
-    """The first echo in priority ``order`` (echo ids) other than ``skip`` that is in range after noise
-    and survives the drop (uniform ``u``): (echo id or -1, measured range, unit intensity, why none:
-    1 the first candidate was out of range, 2 it was dropped; with why 2 and no echo, the dropped
-    echo's id is returned as -2 - id)."""
-    why = 0
-    dropped = -1
-    for q in range(n_echo):
-        e = order[q]
-        if e == skip:
-            continue
-        rep = er[e]
-        r = np.float32(ed[e] + noise * range_noise_factor(realism, ep[e]))
-        if not (r >= range_min and r <= range_max and r > 0):
-            if why == 0:
-                why = 1
-            continue
-        g = cg[rep]
-        i_unit, p_keep = intensity_and_keep_one(
-            realism, float(r), cc[rep], geom_reflectivity[g], geom_retro[g], min(ew[e], 1.0)
-        )
-        if use_drop and not u < p_keep:
-            if why == 0:
-                why, dropped = 2, e
-            continue
-        return e, float(r), i_unit, 0
-    return (-2 - dropped if why == 2 else -1), 0.0, 0.0, why
+) -> tuple[int, float, float]:
+    """One echo's detection: (0 reported, 1 out of range after noise, 2 dropped (uniform ``u``); its
+    measured range; its unit intensity) for an echo at ``dist`` of share ``weight`` and received power
+    ``power``, its representative candidate's incidence and surface. Scalars only: the kernel's loops
+    over echoes call it without the reference counting that array arguments of a helper cost."""
+    r = np.float32(dist + noise * range_noise_factor(realism, power))
+    if not (r >= range_min and r <= range_max and r > 0):
+        return 1, 0.0, 0.0
+    i_unit, kept = intensity_and_survives(
+        realism, u, float(r), cos_inc, reflectivity, retro, min(weight, 1.0)
+    )
+    if use_drop and not kept:
+        return 2, 0.0, 0.0
+    return 0, float(r), i_unit
 
 
-@njit
+@njit_inline
 def _priority(mode_last: bool, n_echo: int, ed: np.ndarray, ep: np.ndarray, out: np.ndarray) -> None:
     """Echo ids in reporting priority: most power first (strongest), or farthest first (last)."""
     for i in range(n_echo):
@@ -317,7 +305,7 @@ def no_conditions() -> ConditionInputs:
 NO_CONDITIONS = no_conditions()
 
 
-@njit
+@njit_inline
 def _beam_conditioned(
     b: int, S: int, geom: np.ndarray, use_fog: bool, use_snow: bool, geom_wet: np.ndarray
 ) -> bool:
@@ -590,10 +578,11 @@ def _sweep_returns_core(
                 if not (r >= range_min and r <= range_max and r > 0):
                     n_out += 1
                 else:
-                    i1, p_keep = intensity_and_keep_one(
-                        realism, float(r), c1, geom_reflectivity[g1], geom_retro[g1], 1.0
+                    u = float(drop_uniforms[b]) if use_drop else 0.0
+                    i1, kept = intensity_and_survives(
+                        realism, u, float(r), c1, geom_reflectivity[g1], geom_retro[g1], 1.0
                     )
-                    if use_drop and not drop_uniforms[b] < p_keep:
+                    if use_drop and not kept:
                         n_drop += 1
                         drop_r[n_lost], drop_c[n_lost] = r0, c1
                         n_lost += 1
@@ -628,10 +617,26 @@ def _sweep_returns_core(
                 _priority(return_mode == RETURN_LAST, n_echo, ed, ep, order)
                 nz = float(noise[b]) if use_noise else 0.0
                 u = float(drop_uniforms[b]) if use_drop else 0.0
-                e1, r1, i1, why = _detect(
-                    order, n_echo, -1, ed, ew, er, cc, cg, nz, ep, u, use_drop, range_min, range_max,
-                    realism, geom_reflectivity, geom_retro,
-                )  # fmt: skip
+                # the first echo in priority order that is in range after noise and survives the drop;
+                # why none: 1 the first tried was out of range, 2 it was dropped (e1 = -2 - its id)
+                e1, r1, i1, why, dropped = -1, 0.0, 0.0, 0, -1
+                for q in range(n_echo):
+                    e = order[q]
+                    rep = er[e]
+                    g = cg[rep]
+                    st, rr, ii = _try_echo(
+                        realism, ed[e], ew[e], ep[e], cc[rep], geom_reflectivity[g], geom_retro[g], nz, u,
+                        use_drop, range_min, range_max,
+                    )  # fmt: skip
+                    if st == 0:
+                        e1, r1, i1 = e, rr, ii
+                        break
+                    if why == 0:
+                        why, dropped = st, e
+                if e1 >= 0:
+                    why = 0
+                elif why == 2:
+                    e1 = -2 - dropped
                 if e1 < 0:
                     if why == 1:
                         n_out += 1
@@ -665,10 +670,20 @@ def _sweep_returns_core(
                             n_try = n_echo
                         nz2 = float(noise2[b]) if noise2.shape[0] > 0 else 0.0
                         u2 = float(drop2[b]) if drop2.shape[0] > 0 else 0.0
-                        e2, r2, i2, _ = _detect(
-                            order, n_try, e1, ed, ew, er, cc, cg, nz2, ep, u2, use_drop, range_min, range_max,
-                            realism, geom_reflectivity, geom_retro,
-                        )  # fmt: skip
+                        e2, r2, i2 = -1, 0.0, 0.0  # the same among n_try in ``order``, other than e1
+                        for q in range(n_try):
+                            e = order[q]
+                            if e == e1:
+                                continue
+                            rep = er[e]
+                            g = cg[rep]
+                            st, rr, ii = _try_echo(
+                                realism, ed[e], ew[e], ep[e], cc[rep], geom_reflectivity[g], geom_retro[g],
+                                nz2, u2, use_drop, range_min, range_max,
+                            )  # fmt: skip
+                            if st == 0:
+                                e2, r2, i2 = e, rr, ii
+                                break
                         if e2 >= 0:
                             rep2 = er[e2]
                             slot_r[b, 1], slot_i[b, 1], slot_g[b, 1], slot_s[b, 1] = (
@@ -790,7 +805,7 @@ def _assemble(
     )  # fmt: skip
 
 
-@njit
+@njit_inline
 def _body_frame_origin(
     origin_world: np.ndarray, i: int, P: np.ndarray, body_centre: np.ndarray, g: int, o: np.ndarray
 ) -> None:
@@ -870,8 +885,7 @@ def mover_rays(
             if d_static < near[q]:
                 continue
             if check_az:
-                a = column_azimuth[k] + ray_azimuth_offset[m] - alpha[q]
-                a = (a + math.pi) % (2 * math.pi) - math.pi
+                a = _wrap_pi(column_azimuth[k] + ray_azimuth_offset[m] - alpha[q])
                 if abs(a) > half_w[q] + _TOL:
                     continue
             if per_ray_origin:
@@ -930,6 +944,16 @@ def merge_mover_hits(
 
 
 @njit
+def _wrap_pi(a: float) -> float:
+    """``(a + math.pi) % (2 * math.pi) - math.pi`` bit for bit (the angle ``a`` wrapped to [-π, π)),
+    the float modulo (a libm fmod) skipped where a + π already lies in [0, 2π) and it changes nothing."""
+    x = a + math.pi
+    if not (0.0 <= x < 2 * math.pi):
+        x = x % (2 * math.pi)
+    return x - math.pi
+
+
+@njit
 def _cone(
     px: float,
     py: float,
@@ -960,7 +984,7 @@ def _cone(
         half_w = math.pi
     else:
         half_w = math.asin(min(max(math.sin(beta) / max(math.cos(elev), 1e-9), 0.0), 1.0))
-    d_az = (az_mid + off_mid - alpha + math.pi) % (2 * math.pi) - math.pi
+    d_az = _wrap_pi(az_mid + off_mid - alpha)
     cand = inside or (
         abs(d_az) <= half_w + az_half + off_half + _TOL
         and el_max >= elev - beta - _TOL
@@ -969,7 +993,7 @@ def _cone(
     return cand, elev, alpha, beta, half_w, inside
 
 
-@njit
+@njit_inline
 def _bisect(a: np.ndarray, x: float, right: bool) -> int:
     """``np.searchsorted(a, x, "right" if right else "left")`` for sorted ``a``."""
     lo, hi = 0, a.shape[0]
@@ -982,7 +1006,7 @@ def _bisect(a: np.ndarray, x: float, right: bool) -> int:
     return lo
 
 
-@njit
+@njit_inline
 def _rotation_angle(Ra: np.ndarray, Rb: np.ndarray) -> float:
     """Angle (rad) of the rotation between the 3 × 3 blocks of ``Ra`` and ``Rb``."""
     tr = 0.0
@@ -1218,3 +1242,71 @@ def hit_geoms(prim: np.ndarray, tfar: np.ndarray, geom_of_prim: np.ndarray) -> n
         else:
             out[i] = geom_of_prim[p]
     return out
+
+
+@njit
+def transmissive_rays(geom: np.ndarray, transmissive: np.ndarray) -> np.ndarray:
+    """(n,) int64 indices, ascending, of the rays whose hit ``geom (R,)`` (int, -1 a miss) is a geom
+    flagged in ``transmissive (G,) bool``."""
+    out = np.empty(geom.shape[0], np.int64)
+    n = 0
+    for i in range(geom.shape[0]):
+        g = geom[i]
+        if g >= 0 and transmissive[g]:
+            out[n] = i
+            n += 1
+    return out[:n].copy()
+
+
+@njit
+def behind_copies(dist: np.ndarray, geom: np.ndarray, normal: np.ndarray, transmissive: np.ndarray):  # type: ignore[no-untyped-def]
+    """(copies of ``dist (R,)``, ``geom (R,)``, ``normal (R, 3)``; :func:`transmissive_rays` of ``geom``)
+    in one pass: the first hits as the start of the hits behind transmissive surfaces, and the rays
+    whose first hit is one (to be re-traced)."""
+    R = geom.shape[0]
+    d2 = np.empty_like(dist)
+    g2 = np.empty_like(geom)
+    n2 = np.empty_like(normal)
+    sub = np.empty(R, np.int64)
+    n = 0
+    for i in range(R):
+        g = geom[i]
+        d2[i], g2[i] = dist[i], g
+        n2[i, 0], n2[i, 1], n2[i, 2] = normal[i, 0], normal[i, 1], normal[i, 2]
+        if g >= 0 and transmissive[g]:
+            sub[n] = i
+            n += 1
+    return d2, g2, n2, sub[:n].copy()
+
+
+@njit
+def gather_rays(org: np.ndarray, dirs: np.ndarray, far: np.ndarray, sub: np.ndarray):  # type: ignore[no-untyped-def]
+    """(org[sub], dirs[sub], far[sub]) of rays ``org``/``dirs (R, 3)`` float32 and ``far (R,)`` float32:
+    the rows ``sub (n,)`` as new contiguous arrays (numpy's fancy indexing of rows, ~10x faster)."""
+    n = sub.shape[0]
+    o = np.empty((n, 3), np.float32)
+    d = np.empty((n, 3), np.float32)
+    f = np.empty(n, np.float32)
+    for i in range(n):
+        r = sub[i]
+        o[i, 0], o[i, 1], o[i, 2] = org[r, 0], org[r, 1], org[r, 2]
+        d[i, 0], d[i, 1], d[i, 2] = dirs[r, 0], dirs[r, 1], dirs[r, 2]
+        f[i] = far[r]
+    return o, d, f
+
+
+@njit
+def scatter_hits(
+    dist: np.ndarray,
+    geom: np.ndarray,
+    normal: np.ndarray,
+    sub: np.ndarray,
+    d: np.ndarray,
+    g: np.ndarray,
+    n: np.ndarray,
+) -> None:
+    """``dist[sub], geom[sub], normal[sub] = d, g, n`` in place (``normal``/``n`` rows of 3)."""
+    for i in range(sub.shape[0]):
+        r = sub[i]
+        dist[r], geom[r] = d[i], g[i]
+        normal[r, 0], normal[r, 1], normal[r, 2] = n[i, 0], n[i, 1], n[i, 2]
