@@ -441,4 +441,4 @@ def test_mlp_uses_exact_gelu() -> None:
     torch.testing.assert_close(mlp(x), exact, atol=1e-6, rtol=0)
     one = torch.zeros(1, 1, 32)
     one[..., 0] = 1.0
-    assert abs(float(mlp(one)[..., 0]) - 0.8413447460685429) < 1e-6  # tanh form: 0.8411920
+    assert abs(float(mlp(one)[..., 0].detach()) - 0.8413447460685429) < 1e-6  # tanh form: 0.8411920

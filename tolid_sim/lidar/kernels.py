@@ -123,7 +123,17 @@ def _beam_candidates(
             cd[n], cg[n], cc[n] = db, gb, _cos_incidence(normal_b, dirs_world, w)
         cw[n], cs[n] = share * t * t, SURFACE_BEHIND
         n += 1
-    for i in range(1, n):  # insertion sort by distance (n <= 2 S)
+    _sort_candidates(n, cd, cw, cg, cc, cs)  # n <= 2 S
+    return n, ego_first
+
+
+@njit_inline
+def _sort_candidates(
+    n: int, cd: np.ndarray, cw: np.ndarray, cg: np.ndarray, cc: np.ndarray, cs: np.ndarray
+) -> None:
+    """Insertion sort of a beam's first ``n`` echo candidates by distance ``cd`` (their weight ``cw``,
+    geom ``cg``, |cos| ``cc`` and surface code ``cs`` moved alike; stable; n is small)."""
+    for i in range(1, n):
         j = i
         while j > 0 and cd[j - 1] > cd[j]:
             cd[j - 1], cd[j] = cd[j], cd[j - 1]
@@ -132,7 +142,6 @@ def _beam_candidates(
             cc[j - 1], cc[j] = cc[j], cc[j - 1]
             cs[j - 1], cs[j] = cs[j], cs[j - 1]
             j -= 1
-    return n, ego_first
 
 
 @njit_inline
@@ -417,15 +426,7 @@ def _condition_candidates(
             cd[k], cw[k], cg[k], cc[k], cs[k] = cd[i], cw[i], cg[i], cc[i], cs[i]
             k += 1
     n = k
-    for i in range(1, n):  # insertion sort by distance
-        j = i
-        while j > 0 and cd[j - 1] > cd[j]:
-            cd[j - 1], cd[j] = cd[j], cd[j - 1]
-            cw[j - 1], cw[j] = cw[j], cw[j - 1]
-            cg[j - 1], cg[j] = cg[j], cg[j - 1]
-            cc[j - 1], cc[j] = cc[j], cc[j - 1]
-            cs[j - 1], cs[j] = cs[j], cs[j - 1]
-            j -= 1
+    _sort_candidates(n, cd, cw, cg, cc, cs)
     return n
 
 

@@ -95,11 +95,15 @@ class BeamPattern:
             az_off, el = self.ray_angles()
         else:
             az_off, el = self.azimuth_offset, self.elevation
-        az = self.column_azimuth[:, None] + az_off[None, :]
-        cos_el = np.cos(el)[None, :]
-        return np.stack(
-            [cos_el * np.cos(az), cos_el * np.sin(az), np.broadcast_to(np.sin(el), az.shape)], axis=-1
-        )
+        return unit_directions(self.column_azimuth[:, None] + az_off[None, :], el[None, :])
+
+
+def unit_directions(azimuth: np.ndarray, elevation: np.ndarray) -> np.ndarray:
+    """``(..., 3)`` unit vectors (x forward, y left, z up) at ``azimuth`` and ``elevation`` (radians,
+    broadcast against each other): (cos el·cos az, cos el·sin az, sin el)."""
+    az, el = np.broadcast_arrays(np.asarray(azimuth), np.asarray(elevation))
+    cos_el = np.cos(el)
+    return np.stack([cos_el * np.cos(az), cos_el * np.sin(az), np.sin(el)], axis=-1)
 
 
 def _subrays(lidar: LidarSpec) -> np.ndarray:

@@ -20,6 +20,7 @@ from tolid_sim.lidar import (
     meshes,
     simulate_sweep,
 )
+from tolid_sim.lidar.pattern import unit_directions
 from tolid_sim.lidar.rays import SweepRays
 from tolid_sim.lidar.testing import TINY_EGO, make_lidar, street_scene
 from tolid_sim.scene import core
@@ -367,14 +368,7 @@ def _street_sweep_rays(compiled: core.CompiledScene, offsets: bool) -> SweepRays
     C, M = 360, 32
     az = np.linspace(-np.pi, np.pi, C, endpoint=False)
     el = np.radians(np.linspace(-25.0, 5.0, M))
-    dirs = np.stack(
-        [
-            np.cos(el) * np.cos(az)[:, None],
-            np.cos(el) * np.sin(az)[:, None],
-            np.broadcast_to(np.sin(el), (C, M)),
-        ],
-        axis=-1,
-    ).astype(np.float32)
+    dirs = unit_directions(az[:, None], el[None, :]).astype(np.float32)
     T_es = np.eye(4)
     T_es[2, 3] = 2.0
     t_col = 1.2 + 0.1 * np.arange(C) / C

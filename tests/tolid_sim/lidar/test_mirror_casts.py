@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from tolid_sim.lidar import LidarError, embree_available, make_backend
+from tolid_sim.lidar.pattern import unit_directions
 from tolid_sim.lidar.poses import poser_of
 from tolid_sim.lidar.rays import SweepRays
 from tolid_sim.lidar.testing import TINY_EGO
@@ -72,14 +73,7 @@ def sweep_rays(compiled: core.CompiledScene, C: int = 48, M: int = 24) -> SweepR
     per column over 0.9..1.0 s."""
     az = np.radians(np.linspace(-40.0, 40.0, C))
     el = np.radians(np.linspace(-24.0, 4.0, M))
-    dirs = np.stack(
-        [
-            np.cos(el) * np.cos(az)[:, None],
-            np.cos(el) * np.sin(az)[:, None],
-            np.broadcast_to(np.sin(el), (C, M)),
-        ],
-        axis=-1,
-    ).astype(np.float32)
+    dirs = unit_directions(az[:, None], el[None, :]).astype(np.float32)
     T = np.eye(4)
     T[:3, 3] = MOUNT
     return SweepRays(
@@ -277,14 +271,7 @@ def test_backends_agree_on_a_wet_street(offsets: bool) -> None:
     C, M = 240, 24
     az = np.linspace(-np.pi, np.pi, C, endpoint=False)
     el = np.radians(np.linspace(-25.0, 3.0, M))
-    dirs = np.stack(
-        [
-            np.cos(el) * np.cos(az)[:, None],
-            np.cos(el) * np.sin(az)[:, None],
-            np.broadcast_to(np.sin(el), (C, M)),
-        ],
-        axis=-1,
-    ).astype(np.float32)
+    dirs = unit_directions(az[:, None], el[None, :]).astype(np.float32)
     T_es = np.eye(4)
     T_es[2, 3] = 2.0
     t_col = 1.2 + 0.1 * np.arange(C) / C

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from tolid_sim.lidar import embree_available, make_backend
+from tolid_sim.lidar.pattern import unit_directions
 from tolid_sim.lidar.poses import poser_of
 from tolid_sim.lidar.rays import SweepRays
 from tolid_sim.lidar.testing import TINY_EGO
@@ -61,14 +62,7 @@ def sweep_rays(
     one time slice per column over 0.9..1.0 s."""
     az = np.radians(np.linspace(-40.0, 40.0, C))
     el = np.radians(np.linspace(-12.0, 12.0, M))
-    dirs = np.stack(
-        [
-            np.cos(el) * np.cos(az)[:, None],
-            np.cos(el) * np.sin(az)[:, None],
-            np.broadcast_to(np.sin(el), (C, M)),
-        ],
-        axis=-1,
-    ).astype(np.float32)
+    dirs = unit_directions(az[:, None], el[None, :]).astype(np.float32)
     T = np.eye(4)
     T[:3, 3] = MOUNT
     t_col = 0.9 + 0.1 * (np.arange(C) + 0.5) / C
@@ -257,14 +251,7 @@ def test_ego_distances_from_offset_origins() -> None:
     C, M = 16, 8
     az = np.linspace(-np.pi, np.pi, C, endpoint=False)
     el = np.radians(np.linspace(-60.0, -20.0, M))
-    dirs = np.stack(
-        [
-            np.cos(el) * np.cos(az)[:, None],
-            np.cos(el) * np.sin(az)[:, None],
-            np.broadcast_to(np.sin(el), (C, M)),
-        ],
-        axis=-1,
-    ).astype(np.float32)
+    dirs = unit_directions(az[:, None], el[None, :]).astype(np.float32)
     T = np.eye(4)
     T[:3, 3] = (1.0, 0.0, 1.8)
     offsets = np.random.default_rng(2).uniform(-0.2, 0.2, (C, M, 3)).astype(np.float32)
