@@ -923,8 +923,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )  # fmt: skip
     parser.add_argument(
         "--condition", action="append", type=_condition_arg, default=None, metavar="NAME:SEVERITY",
-        help="capture also (or, without 'clean', only) under this adverse condition, one corpus "
-        "<rig>-<name>-<severity> each; repeat; NAME:S+NAME:S combines; 'clean' = the rig as it is",
+        help="capture under this adverse condition (severity 1-3; NAME:S+NAME:S combines), one corpus "
+        "<rig>-<name>-<severity> per flag; repeat; only the listed captures are written, so add "
+        "--condition clean for the rig as it is (docs/conditions.md)",
     )  # fmt: skip
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
