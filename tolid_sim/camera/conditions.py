@@ -82,6 +82,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import geometry
+from ..conditions.faults import vibration_jitter
 from ..conditions.registry import ConditionSet
 from ..errors import UserError
 from ..lidar.weather import snow_number_density
@@ -183,11 +184,6 @@ MAX_STREAK_COPIES = 64
 EXPOSURE_S = 0.005
 """Camera exposure time (s) for the flakes' fall streaks (ours: a daylight automotive exposure,
 ~1-10 ms)."""
-
-JITTER_XY, JITTER_Z, JITTER_CLIP = 0.1, 0.05, 3.0
-"""Mount jitter per axis as a fraction of ``translation_std_m`` (x, y: 0.1; z: 0.05) and the clip in
-units of it (3): Robo3D create/kitti_c/motion_blur/gen_motion_blur.py, as the LiDAR's per-column jitter
-(registry.py, motion_blur)."""
 
 MAX_BLUR_SAMPLES = 96
 """At most this many samples along a pixel's blur path longer than 2 px (:data:`SAMPLES_PER_PX` per pixel
@@ -765,12 +761,11 @@ def _bilinear(flat: np.ndarray, u: np.ndarray, v: np.ndarray, W: int, H: int) ->
 
 def draw_shake(params: dict[str, float], rng: np.random.Generator) -> np.ndarray:
     """(3,) the mount's displacement during one exposure, ego frame (m): N(0, 0.1 sigma) in x and y,
-    N(0, 0.05 sigma) in z, clipped at 3 sigma (Robo3D gen_motion_blur.py)."""
+    N(0, 0.05 sigma) in z, clipped at 3 sigma: :func:`tolid_sim.conditions.faults.vibration_jitter`."""
     sigma = float(params["translation_std_m"])
     if not sigma >= 0:
         raise UserError(f"motion_blur: translation_std_m {sigma} must be >= 0")
-    d = rng.normal(size=3) * sigma * np.array([JITTER_XY, JITTER_XY, JITTER_Z])
-    return np.clip(d, -JITTER_CLIP * sigma, JITTER_CLIP * sigma)
+    return vibration_jitter(1, sigma, rng)[0]
 
 
 def prepare_camera_effects(

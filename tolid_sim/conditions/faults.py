@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 from pydantic import ValidationError
 
+from .. import geometry
 from ..classes import SIM_INDEX
 from ..errors import UserError
 from ..spec import LidarSpec
@@ -28,12 +29,6 @@ CROSSTALK_MAX_INTENSITY = 0.05
 """A crosstalk point's intensity is uniform in [0, this] x the sensor's intensity scale: a foreign pulse
 arrives off its own emitter's axis and mostly outside the receiver's field of view, so it registers weakly
 (ours; Robo3D's kitti_c/crosstalk/gen_crosstalk.py adds N(0, 3^2) noise to x, y, z and intensity alike)."""
-
-
-def lidar_channels(lidar: Any) -> int:
-    """Channel count of a LiDAR spec (its beam table's length or its uniform beams' count)."""
-    el = lidar.beams.elevation_deg
-    return len(el) if isinstance(el, list) else int(el.count)
 
 
 # --- beam_missing ---
@@ -51,7 +46,7 @@ def dead_channels(lidar: LidarSpec, severity: int, seed: int) -> np.ndarray:
     nothing under ``beam_missing:severity``, D = :func:`dead_channel_count`. Drawn without replacement
     from ``np.random.default_rng([seed, DEAD_CHANNEL_STREAM])``: one draw per corpus seed, so a dead laser
     stays dead in every frame (Robo3D draws per scan; a failed laser does not heal between sweeps)."""
-    n = lidar_channels(lidar)
+    n = lidar.n_channels
     k = dead_channel_count(n, severity)
     rng = np.random.default_rng([int(seed), DEAD_CHANNEL_STREAM])
     return np.sort(rng.choice(n, size=k, replace=False)).astype(np.int64)
@@ -60,24 +55,32 @@ def dead_channels(lidar: LidarSpec, severity: int, seed: int) -> np.ndarray:
 # --- motion_blur ---
 
 
+JITTER_SHARE = (0.1, 0.1, 0.05)
+"""Std of the vibration jitter in x, y and z as a share of ``translation_std_m`` (Robo3D
+create/kitti_c/motion_blur/gen_motion_blur.py: 0.1, 0.1 and 0.05 x trans_std)."""
+JITTER_CLIP = 3.0
+"""The jitter is clipped at +-this x ``translation_std_m`` (gen_motion_blur.py: +-3 trans_std)."""
+
+
+def vibration_jitter(n: int, sigma: float, rng: np.random.Generator) -> np.ndarray:
+    """(n, 3) float64 jitter of the mount (metres): N(0, (share_a sigma)^2) per axis a of
+    :data:`JITTER_SHARE`, clipped at +-:data:`JITTER_CLIP` sigma. Draw order: the n x values, then the y,
+    then the z. The one law of ``motion_blur``'s jitter, for the LiDAR's columns and a camera's exposure."""
+    clip = JITTER_CLIP * sigma
+    return np.stack(
+        [np.clip(rng.normal(0.0, share * sigma, int(n)), -clip, clip) for share in JITTER_SHARE], axis=1
+    )
+
+
 def vibration_offsets(n_columns: int, params: dict[str, float], rng: np.random.Generator) -> np.ndarray:
     """(C, 3) float64 translation of the sensor (its own frame, metres) when each column fires under
-    ``motion_blur``: one whole-sweep offset N(0, s^2) per axis plus per-column jitter N(0, (0.1 s)^2) in
-    x and y and N(0, (0.05 s)^2) in z, each jitter clipped at +-3 s, s = ``params["translation_std_m"]``
-    (Robo3D create/kitti_c/motion_blur/gen_motion_blur.py: the same laws, per point there, per column
-    here). Draw order: the offset (x, y, z), then the x, y and z jitter of every column."""
+    ``motion_blur``: one whole-sweep offset N(0, s^2) per axis plus the per-column
+    :func:`vibration_jitter`, s = ``params["translation_std_m"]`` (Robo3D
+    create/kitti_c/motion_blur/gen_motion_blur.py: the same laws, per point there, per column here). Draw
+    order: the offset (x, y, z), then the jitter."""
     s = float(params["translation_std_m"])
-    c = int(n_columns)
     offset = rng.normal(0.0, s, 3)
-    jitter = np.stack(
-        [
-            np.clip(rng.normal(0.0, 0.1 * s, c), -3 * s, 3 * s),
-            np.clip(rng.normal(0.0, 0.1 * s, c), -3 * s, 3 * s),
-            np.clip(rng.normal(0.0, 0.05 * s, c), -3 * s, 3 * s),
-        ],
-        axis=1,
-    )
-    return (offset[None, :] + jitter).astype(np.float64)
+    return offset[None, :] + vibration_jitter(n_columns, s, rng)
 
 
 # --- cross_sensor ---
@@ -150,7 +153,7 @@ def check_rig_conditions(rig: Any) -> None:
     leave a LiDAR no live channel."""
     for c in rig.conditions:
         for lidar in rig.lidars:
-            n = lidar_channels(lidar)
+            n = lidar.n_channels
             if c.name == "cross_sensor":
                 kept = cross_sensor_channels(n, c.severity)
                 if kept < MIN_CROSS_SENSOR_CHANNELS:
@@ -216,7 +219,7 @@ def add_crosstalk(
     if pattern.has_origin_offset:
         local = local + pattern.origins(subrays=False)[col, ring]
     if sweep.motion_compensated:
-        T_end_inv = np.linalg.inv(np.asarray(sweep.T_world_from_lidar_end, dtype=np.float64))
+        T_end_inv = geometry.invert_transform(np.asarray(sweep.T_world_from_lidar_end, dtype=np.float64))
         A = T_end_inv[None] @ np.asarray(sweep.T_world_from_lidar_columns, dtype=np.float64)[col]
         local = np.einsum("nij,nj->ni", A[:, :3, :3], local) + A[:, :3, 3]
     times = (
