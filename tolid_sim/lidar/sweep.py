@@ -41,7 +41,6 @@ The other conditions (world, camera and cross-sensor ones) act outside the sweep
 from __future__ import annotations
 
 import dataclasses
-import inspect
 import threading
 import warnings
 from concurrent.futures import ThreadPoolExecutor
@@ -295,7 +294,7 @@ def simulate_sweep(
     T_columns = rays.T_world_from_sensor  # the poses the points are reported with
     ctx = _context(compiled, lidar, spec, T_end, rng)
     if conditions or dead_channels is not None:
-        cond = _sweep_conditions(compiled, lidar, pattern, caster, conditions, condition_rng, dead_channels)
+        cond = _sweep_conditions(compiled, lidar, pattern, conditions, condition_rng, dead_channels)
         if cond.vibration is not None:  # cast from the shaken sensor, report with the nominal poses
             T_cast = T_columns.copy()
             T_cast[:, :3, 3] += np.einsum("kij,kj->ki", T_columns[:, :3, :3], cond.vibration)
@@ -368,10 +367,7 @@ def _returns(ctx: _Context, caster: RayCaster, rays: SweepRays) -> dict[str, np.
     :class:`LidarSweep` for these columns, plus its counters), in one compiled pass."""
     lidar, pattern, compiled = ctx.lidar, ctx.pattern, ctx.compiled
     cond = ctx.cond
-    if cond is not None and cond.mirror is not None:
-        hits = caster.cast_sweep(rays, mirror=cond.mirror)  # type: ignore[call-arg]
-    else:
-        hits = caster.cast_sweep(rays)
+    hits = caster.cast_sweep(rays, mirror=None if cond is None else cond.mirror)
     k0, k1 = rays.columns
     J, n_sub = pattern.n_channels, pattern.n_subrays
     centre = rays.dirs_sensor if n_sub == 1 else ctx.spec.centre_directions[k0:k1]
@@ -484,14 +480,13 @@ def _sweep_conditions(
     compiled: CompiledScene,
     lidar: LidarSpec,
     pattern: BeamPattern,
-    caster: RayCaster,
     conditions: ConditionSet | None,
     condition_rng: np.random.Generator | None,
     dead_channels: np.ndarray | None,
 ) -> _SweepConditions:
     """The :class:`_SweepConditions` of ``conditions`` and ``dead_channels`` for one sweep of ``pattern``;
     draws from ``condition_rng`` the motion-blur offsets, then the flakes. :class:`UserError` for a bad
-    channel index, a missing generator, or wet ground on a backend without mirror casts."""
+    channel index or a missing generator."""
     conds = conditions if conditions is not None else ConditionSet()
     C, J = pattern.n_columns, pattern.n_channels
     random = [n for n in ("motion_blur", "snow") if n in conds]
@@ -544,11 +539,6 @@ def _sweep_conditions(
         water_index = float(p.get("refractive_index", 1.33))
         geom_wet = np.concatenate([wet, np.zeros(2)])
         mirror = wet > 0
-        if "mirror" not in inspect.signature(caster.cast_sweep).parameters:
-            raise UserError(
-                f"condition wet_ground: backend {caster.name!r} casts no mirrored rays "
-                "(cast_sweep(rays, mirror=...)); use a backend that does"
-            )
     labels, materials = _pseudo_geoms(compiled)
     return _SweepConditions(
         beam_dead, fog_alpha, fog, flakes, snow_tail, geom_wet, water_index, mirror, vibration, labels,
