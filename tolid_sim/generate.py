@@ -31,7 +31,7 @@ import numpy as np
 
 from . import __version__
 from .argtypes import bounded_float, bounded_int, output_dir, ray_backend, seed
-from .conditions import CLEAN, ConditionRef, parse_condition
+from .conditions import CLEAN, ConditionRef, ConditionSet, parse_condition
 from .errors import UserError
 from .formats import DEFAULT_FORMAT, FORMATS, get_format
 from .formats import io as fio
@@ -90,6 +90,7 @@ class Job:
     nuscenes_version: str = NUSCENES_VERSION  # the nuScenes layout's version folder (--nuscenes-version)
     kitti_sequences: str | None = None  # --kitti-sequences as given (the SemanticKITTI format parses it)
     rig_streams: tuple[int, ...] | None = None  # per rig, its random stream (None: its position)
+    rig_bases: tuple[str, ...] | None = None  # per rig, the name of the rig its conditions were added to
 
     def rig_specs(self) -> list[RigSpec]:
         return [load_rig_dict(r) for r in self.rigs]
@@ -130,28 +131,41 @@ class Job:
             "backend": self.backend or "default",
             "nuscenes_version": self.nuscenes_version,
             "kitti_sequences": self.kitti_sequences,
-            **self._condition_header(rig),
+            **self._condition_header([r.name for r in specs].index(rig.name), rig),
         }
 
-    def _condition_header(self, rig: RigSpec) -> dict[str, Any]:
-        """The manifest's record of ``rig``'s conditions (none for a clean rig, whose header is unchanged):
-        each condition's name, severity and parameters, and the dead channels of ``beam_missing``."""
+    def _condition_header(self, rig_index: int, rig: RigSpec) -> dict[str, Any]:
+        """The manifest's record of rig ``rig_index``'s conditions (none for a clean rig, whose header is
+        unchanged): each condition's name, severity and parameters, the rig they were added to
+        (``base_rig``, when ``--condition`` added them) and the dead channels of ``beam_missing``."""
         if not rig.conditions:
             return {}
         record: dict[str, Any] = {"conditions": rig.condition_set().records()}
-        severity = rig.condition_set().severity("beam_missing")
-        if severity is not None:
-            from .conditions.faults import dead_channels
-
-            index = [r.name for r in self.rig_specs()].index(rig.name)
+        if self.rig_bases is not None:
+            record["base_rig"] = self.rig_bases[rig_index]
+        if rig.condition_set().severity("beam_missing") is not None:
+            lidars = captured_rig(rig).lidars
             record["dead_channels"] = {
-                lidar.name: [int(c) for c in dead_channels(lidar, severity, self.dead_channel_seed(index, k))]
-                for k, lidar in enumerate(captured_rig(rig).lidars)
+                lidar.name: [int(c) for c in dead]
+                for lidar, dead in zip(lidars, self.dead_channels(rig_index, rig), strict=True)
             }
         return record
 
-    def dead_channel_seed(self, rig_index: int, lidar_index: int) -> int:
-        """The seed of the dead channels of a rig's LiDAR: one draw per corpus (a dead laser stays dead)."""
+    def dead_channels(self, rig_index: int, rig: RigSpec) -> tuple[np.ndarray | None, ...]:
+        """Per LiDAR of rig ``rig_index`` as captured, its dead channels under ``beam_missing`` (None: all
+        alive): one draw per corpus (a dead laser stays dead), from the rig's stream."""
+        lidars = captured_rig(rig).lidars
+        severity = rig.condition_set().severity("beam_missing")
+        if severity is None:
+            return tuple(None for _ in lidars)
+        from .conditions.faults import dead_channels
+
+        return tuple(
+            dead_channels(lidar, severity, self._dead_channel_seed(rig_index, k))
+            for k, lidar in enumerate(lidars)
+        )
+
+    def _dead_channel_seed(self, rig_index: int, lidar_index: int) -> int:
         key = [self.seed, self.stream(rig_index), lidar_index, CONDITION_STREAM]
         return int(np.random.SeedSequence(key).generate_state(1)[0])
 
@@ -243,7 +257,7 @@ class _RigSession:
     renderer: Any
     backend: Any
     stream: int = 0  # the rig's random stream (Job.stream)
-    conditions: Any = None  # the rig's ConditionSet
+    conditions: ConditionSet = field(default_factory=ConditionSet)  # the rig's conditions
     lidars: tuple[LidarSpec, ...] = ()  # the LiDARs as captured (cross_sensor applied)
     dead_channels: tuple[Any, ...] = ()  # per LiDAR, its dead channels (None: all alive)
 
@@ -323,22 +337,15 @@ def open_rig_session(
 
     compiled = compile_for_rig(scene, rig)
     conditions = rig.condition_set()
-    lidars, dead = tuple(rig.lidars), tuple(None for _ in rig.lidars)
     if conditions:
-        from .conditions.faults import dead_channels, lidar_under_conditions
         from .conditions.world import apply_world_conditions
 
         world_rng = np.random.default_rng([job.seed, scene_index, job.stream(r), CONDITION_STREAM])
         apply_world_conditions(compiled, conditions, world_rng)
-        lidars = tuple(lidar_under_conditions(lidar, conditions) for lidar in rig.lidars)
-        severity = conditions.severity("beam_missing")
-        if severity is not None:
-            dead = tuple(
-                dead_channels(lidar, severity, job.dead_channel_seed(r, k)) for k, lidar in enumerate(lidars)
-            )
     return _RigSession(
         rig, compiled, compiled.new_data(0.0), RigRenderer(compiled, rig),
-        make_backend(job.backend, compiled, threads=threads), job.stream(r), conditions, lidars, dead,
+        make_backend(job.backend, compiled, threads=threads), job.stream(r), conditions,
+        tuple(captured_rig(rig).lidars), job.dead_channels(r, rig),
     )  # fmt: skip
 
 
@@ -397,20 +404,15 @@ def _capture_lidars(
     conditions = session.conditions
     for lidar_spec, dead in zip(session.lidars, session.dead_channels, strict=True):
         tic = time.perf_counter()
-        if conditions:
-            sweep = simulate_sweep(
-                session.compiled, session.data, lidar_spec, t_end, rng, backend=session.backend,
-                conditions=conditions, condition_rng=crng, dead_channels=dead,
-            )  # fmt: skip
-            crosstalk = conditions.get("crosstalk")
-            if crosstalk is not None:
-                from .conditions.faults import add_crosstalk
+        sweep = simulate_sweep(
+            session.compiled, session.data, lidar_spec, t_end, rng, backend=session.backend,
+            conditions=conditions, condition_rng=crng, dead_channels=dead,
+        )  # fmt: skip
+        crosstalk = conditions.get("crosstalk")
+        if crosstalk is not None:
+            from .conditions.faults import add_crosstalk
 
-                sweep = add_crosstalk(sweep, lidar_spec, crosstalk, crng, exclude_channels=dead)
-        else:
-            sweep = simulate_sweep(
-                session.compiled, session.data, lidar_spec, t_end, rng, backend=session.backend
-            )
+            sweep = add_crosstalk(sweep, lidar_spec, crosstalk, crng, exclude_channels=dead)
         timings["raycast"] += time.perf_counter() - tic
         lidars.append(
             LidarCapture(
@@ -848,6 +850,7 @@ def make_job(
                 given = ", ".join(str(r) for r in refs)
                 raise GenerateError(f"--condition {given}: {str(err).split(': ', 1)[-1]}") from None
             streams.append(i)
+    clean = streams == list(range(len(specs)))
     names = [s.name for s in specs]
     if len(set(names)) != len(names):
         raise GenerateError(
@@ -865,7 +868,8 @@ def make_job(
             f"{MAX_SCENE_SECONDS:g} s; give fewer frames or a higher --frame-rate"
         )
     return Job(
-        rig_streams=None if streams == list(range(len(specs))) else tuple(streams),
+        rig_streams=None if clean else tuple(streams),
+        rig_bases=None if clean else tuple(bases[i].name for i in streams),
         rigs=tuple(s.to_dict() for s in specs),
         recipe=rec.model_dump(mode="json"),
         recipe_base_dir=rec.base_dir,

@@ -227,29 +227,35 @@ class Thresholds:
         }
 
 
-def _rig_noise(root: Path, thresholds: Thresholds) -> tuple[float, str]:
-    """(σ in metres, where it came from) for the derived thresholds of the corpus at ``root``: the range
-    noise of the rig (of its base rig, for a corpus captured under conditions)."""
-    if thresholds.lidar_noise_m is not None:
-        return thresholds.lidar_noise_m, "--lidar-noise-m"
-    try:
-        manifest = json.loads((root / "manifest.json").read_text())
-    except (OSError, ValueError):
-        manifest = {}
-    return _preset_noise(manifest)
-
-
-def _manifest(root: Path) -> Any:
+def _read_manifest(root: Path) -> Any:
+    """The corpus' manifest.json as parsed ({} when it cannot be read: integrity reports that)."""
     try:
         return json.loads((root / "manifest.json").read_text())
     except (OSError, ValueError):
         return {}
 
 
-def _displacement(root: Path) -> float:
-    """D (m): the displacement a point of the corpus at ``root`` may have by design, 3 standard
-    deviations of its ``motion_blur`` vibration (:func:`vibration_std`; 0 without the condition)."""
-    return 3.0 * vibration_std(_manifest(root))
+def _condition_params(manifest: Any, name: str) -> dict[str, Any]:
+    """The recorded parameters of condition ``name`` in a manifest's ``conditions`` ({} when the corpus
+    is not under it or the record is malformed)."""
+    conditions = manifest.get("conditions") if isinstance(manifest, dict) else None
+    for c in conditions if isinstance(conditions, list) else []:
+        if isinstance(c, dict) and c.get("name") == name and isinstance(c.get("params"), dict):
+            return c["params"]
+    return {}
+
+
+def _number(params: dict[str, Any], key: str) -> float | None:
+    v = params.get(key)
+    return float(v) if isinstance(v, int | float) and math.isfinite(v) else None
+
+
+def _rig_noise(manifest: Any, thresholds: Thresholds) -> tuple[float, str]:
+    """(σ in metres, where it came from) for the derived thresholds of a corpus with ``manifest``: the
+    range noise of the rig (of ``base_rig``, the rig ``--condition`` was added to, when there is one)."""
+    if thresholds.lidar_noise_m is not None:
+        return thresholds.lidar_noise_m, "--lidar-noise-m"
+    return _preset_noise(manifest)
 
 
 def kept_ring_share(manifest: Any) -> float:
@@ -259,14 +265,13 @@ def kept_ring_share(manifest: Any) -> float:
     (on a nuScenes val corpus, 32 of the 38 disagreements of a camera lay in the 8 rings that
     beam_missing:3 kept), so the agreement of a subset of the rings varies as a sample of rings: the gate
     takes k·n points as the binomial term's sample size."""
-    conditions = manifest.get("conditions") if isinstance(manifest, dict) else None
     k = 1.0
-    for c in conditions if isinstance(conditions, list) else []:
-        params = (c.get("params") or {}) if isinstance(c, dict) else {}
-        if c.get("name") == "beam_missing" and isinstance(params.get("dead_fraction"), int | float):
-            k *= 1.0 - float(params["dead_fraction"])
-        if c.get("name") == "cross_sensor" and isinstance(params.get("keep_channel_fraction"), int | float):
-            k *= float(params["keep_channel_fraction"])
+    dead = _number(_condition_params(manifest, "beam_missing"), "dead_fraction")
+    if dead is not None:
+        k *= 1.0 - dead
+    kept = _number(_condition_params(manifest, "cross_sensor"), "keep_channel_fraction")
+    if kept is not None:
+        k *= kept
     return min(1.0, max(k, 1e-3))
 
 
@@ -277,27 +282,16 @@ def vibration_std(manifest: Any) -> float:
     sees a point moved by it along its ray (depth) and across it (class at edges): the gate allows
     3 of them (:meth:`Thresholds.limits`' ``displacement_m``), the expected deviation of a motion-blurred
     corpus, not a defect. Most of it is the whole-sweep offset, the same for every point of a sweep."""
-    conditions = manifest.get("conditions") if isinstance(manifest, dict) else None
-    for c in conditions if isinstance(conditions, list) else []:
-        if isinstance(c, dict) and c.get("name") == "motion_blur":
-            std = (c.get("params") or {}).get("translation_std_m")
-            if isinstance(std, int | float) and math.isfinite(std) and std > 0:
-                return float(std) * math.sqrt(1.01)
-    return 0.0
+    std = _number(_condition_params(manifest, "motion_blur"), "translation_std_m")
+    return std * math.sqrt(1.01) if std is not None and std > 0 else 0.0
 
 
 def _preset_noise(manifest: Any) -> tuple[float, str]:
-    """(σ, source) of the shipped preset the manifest's rig (or, under conditions, its base rig) names."""
-    name = manifest.get("rig") if isinstance(manifest, dict) else None
-    if isinstance(name, str) and manifest.get("conditions"):
-        from .conditions import ConditionRef, ConditionSet
-
-        try:
-            refs = tuple(ConditionRef(c["name"], int(c["severity"])) for c in manifest["conditions"])
-            suffix = "-" + ConditionSet(refs).slug
-        except (KeyError, TypeError, ValueError, UserError):
-            suffix = ""
-        name = name.removesuffix(suffix) if suffix else name
+    """(σ, source) of the shipped preset the manifest's ``base_rig`` (a corpus of ``--condition``) or else
+    its ``rig`` names."""
+    name = None
+    if isinstance(manifest, dict):
+        name = manifest.get("base_rig", manifest.get("rig"))
     if isinstance(name, str) and re.fullmatch(r"[A-Za-z0-9_\-]+", name):  # a preset name, never a path
         from .presets import preset_dir
         from .spec import load_rig
@@ -417,14 +411,16 @@ def apply_gate(report: VerifyReport, thresholds: Thresholds, footprints: dict[st
     """Check ``report.consistency`` against ``thresholds``: fill ``report.gate`` and ``report.noise`` and
     add one problem per failed figure. ``footprints`` maps each camera (and ``"all cameras"``) to its
     pixel angular footprint in radians."""
-    report.noise = _rig_noise(report.root, thresholds)
-    shift = 0.0 if thresholds.lidar_noise_m is not None else _displacement(report.root)
+    manifest = _read_manifest(report.root)
+    report.noise = _rig_noise(manifest, thresholds)
+    # D: the displacement a point may have by design, 3 std of motion_blur's vibration
+    shift = 0.0 if thresholds.lidar_noise_m is not None else 3.0 * vibration_std(manifest)
     if shift > 0:
         report.noise = (
             report.noise[0],
             f"{report.noise[1]}; motion_blur moves points by up to {100 * shift:.0f} cm",
         )
-    k = kept_ring_share(_manifest(report.root))
+    k = kept_ring_share(manifest)
     for name, stats in report.consistency.items():
         n = int(stats.get("n_compared", 0))
         limits = thresholds.limits(report.noise[0], footprints.get(name, 0.0), max(1, round(k * n)), shift)

@@ -27,6 +27,7 @@ def test_groups_name_corpora_and_share_streams():
     header = job.header(fog)
     assert header["conditions"] == [fog2.record()]
     assert header["conditions"][0]["params"]["extinction_per_m"] == 0.03
+    assert header["base_rig"] == "nuscenes"  # verify takes the base rig's range noise from it
     assert "conditions" not in job.header(clean)  # a clean corpus' manifest is what it was
 
 
