@@ -27,6 +27,7 @@ import mujoco
 import numpy as np
 
 from ..classes import SIM_INDEX
+from ..lidar.weather import wet_share
 from ..scene.core import NUSER_GEOM, USER_REFLECTIVITY, USER_RETRO, CompiledScene
 from .registry import ConditionSet
 
@@ -88,12 +89,6 @@ WET_SPECULAR = 0.9
 """``specular`` and ``shininess`` of a fully wet material (glossy water film; ours)."""
 
 _DEFAULT_RGBA = np.array([0.5, 0.5, 0.5, 1.0], np.float32)
-
-
-def wet_cover(params: dict[str, float]) -> float:
-    """Share of the pavement under water: clip(water_height / pavement_depth, 0, 1) (Robo3D
-    create/kitti_c/wet_ground/augmentation.py)."""
-    return float(np.clip(params["water_height_mm"] / params["pavement_depth_mm"], 0.0, 1.0))
 
 
 def apply_world_conditions(
@@ -184,7 +179,7 @@ def _snow(compiled: CompiledScene, params: dict[str, float]) -> dict[str, Any]:
 def _wet(compiled: CompiledScene, params: dict[str, float]) -> dict[str, Any]:
     """Road colour times 1 - (1 - :data:`WET_DARKENING`) x cover; reflectance, specular and shininess
     raised toward the wet values by the covered share, where the material is the road's own."""
-    cover = wet_cover(params)
+    cover = wet_share(params)  # the LiDAR's covered share: one film for both sensors
     factor = 1.0 - (1.0 - WET_DARKENING) * cover
     geoms = _geoms_of(compiled, WET_CLASSES)
     m = compiled.model

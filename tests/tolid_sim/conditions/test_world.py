@@ -13,6 +13,7 @@ from tolid_sim.camera import compile_for_rig
 from tolid_sim.classes import SIM_INDEX
 from tolid_sim.conditions import ConditionRef, ConditionSet, world
 from tolid_sim.errors import load_yaml_file
+from tolid_sim.lidar.weather import wet_share
 from tolid_sim.presets import resolve
 from tolid_sim.scene.builder import build_scene
 from tolid_sim.scene.recipe import load_recipe_dict
@@ -196,7 +197,7 @@ def test_wet_ground_look_changes_only_road_materials(scene, rig) -> None:  # typ
 
 def test_light_wet_scales_with_cover() -> None:
     params = ConditionRef("wet_ground", 1).params
-    assert world.wet_cover(params) == pytest.approx(0.2 / 1.2)
+    assert wet_share(params) == pytest.approx(0.2 / 1.2)
 
 
 def test_rig_sessions_do_not_share_changes(scene, rig) -> None:  # type: ignore[no-untyped-def]
