@@ -209,7 +209,8 @@ def consistency_stats(
     ``class_agreement`` (fraction of compared points whose pixel has their class; NaN without a class
     image) and ``occluded_fraction`` (of visible points off edges). With ``keep_arrays`` it also holds
     the per-point arrays ``_abs_err``, ``_rel_err`` and ``_class_ok`` of the compared points, which
-    :func:`merge_stats` uses for exact pooled percentiles.
+    :func:`merge_stats` uses for exact pooled percentiles, and ``_index``, their indices into
+    ``points``.
 
     Points of class ``unrendered_class`` (the ego, whose geoms the cameras never draw: a LiDAR with
     ``ego_returns: keep``) have no image surface to compare with and are left out before anything is
@@ -228,6 +229,7 @@ def consistency_stats(
     drawn = np.ones(len(pts), bool) if compared is None else np.asarray(compared, bool).reshape(-1)
     if unrendered_class is not None:
         drawn = drawn & (point_class != unrendered_class)
+    index = np.flatnonzero(drawn)
     if not drawn.all():
         pts, point_class = pts[drawn], point_class[drawn]
     proj = project_points(pts, K, (W, H), None, min_depth=min_depth)
@@ -260,7 +262,7 @@ def consistency_stats(
         "occluded_fraction": float(n_occluded / off_edge) if off_edge else 0.0,
     }
     if keep_arrays:
-        out.update(_abs_err=err, _rel_err=rel, _class_ok=class_ok)
+        out.update(_abs_err=err, _rel_err=rel, _class_ok=class_ok, _index=index[vis[keep]])
     return out
 
 

@@ -174,3 +174,28 @@ def test_class_radius_matches_classes_within_a_beam_footprint():
     assert agree[0.020] == [False, False]  # 1.8 px: the nearest class-3 centre (59, 40) is 2.1 px away
     assert agree[0.025] == [True, False]  # 2.25 px
     assert agree[0.2] == [True, False]
+
+
+def test_kept_arrays_name_the_compared_points():
+    """``_index`` points into the input: masked-out, behind-camera and unrendered points are skipped, and
+    the kept errors are those of the indexed points."""
+    depth, cls, n, z0 = _wall()
+    rng = np.random.default_rng(5)
+    uv = _uv(rng, 200, margin=5)
+    pts = _points_on(n, z0, uv)
+    pts[::7] *= 1.0 + np.arange(len(pts[::7]))[:, None] * 1e-4  # a known error on every 7th point
+    pts[3] = (0.0, 0.0, -1.0)  # behind the camera
+    labels = np.where(uv[:, 0] < W // 2, 3, 4)
+    labels[10] = 99  # "ego": never drawn
+    compared = np.ones(len(pts), bool)
+    compared[20:30] = False
+    s = consistency_stats(
+        pts, labels, depth, cls, K, keep_arrays=True, unrendered_class=99, compared=compared
+    )
+    idx = s["_index"]
+    assert len(idx) == s["n_compared"] == len(s["_abs_err"])
+    assert not {3, 10, *range(20, 30)} & set(idx.tolist())
+    assert np.all(np.diff(idx) > 0)
+    z = pts[idx, 2]
+    true_z = _points_on(n, z0, uv[idx])[:, 2]
+    np.testing.assert_allclose(s["_abs_err"], np.abs(z - true_z), atol=2e-4)
