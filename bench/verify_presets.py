@@ -170,10 +170,17 @@ def mix_weights(e: dict[str, np.ndarray], reference: dict[str, np.ndarray]) -> t
     return own_w, ref_w
 
 
-def _select_views(e: dict[str, np.ndarray], views: np.ndarray) -> dict[str, np.ndarray]:
-    """The points of ``e`` compared in ``views`` (a resample of its view ids, repeats kept)."""
-    by_view = {v: np.flatnonzero(e["view"] == v) for v in np.unique(e["view"])}
-    idx = np.concatenate([by_view[v] for v in views]) if len(views) else np.zeros(0, np.int64)
+def _by_view(e: dict[str, np.ndarray]) -> dict[int, np.ndarray]:
+    """The indices of ``e``'s points compared in each of its views."""
+    return {int(v): np.flatnonzero(e["view"] == v) for v in np.unique(e["view"])}
+
+
+def _select_views(
+    e: dict[str, np.ndarray], by_view: dict[int, np.ndarray], views: np.ndarray
+) -> dict[str, np.ndarray]:
+    """The points of ``e`` compared in ``views`` (a resample of its view ids, repeats kept; ``by_view``
+    from :func:`_by_view`)."""
+    idx = np.concatenate([by_view[int(v)] for v in views]) if len(views) else np.zeros(0, np.int64)
     return {k: e[k][idx] for k in ("abs", "rel", "z", "incidence", "ok")}
 
 
@@ -186,11 +193,12 @@ def at_reference_mix(
     times)."""
     own_w, ref_w = mix_weights(e, reference)
     own, ref = figures(e, own_w), figures(reference, ref_w)
-    own_views, ref_views = np.unique(e["view"]), np.unique(reference["view"])
+    own_by_view, ref_by_view = _by_view(e), _by_view(reference)
+    own_views, ref_views = np.array(list(own_by_view)), np.array(list(ref_by_view))
     diffs = []
     for _ in range(BOOTSTRAP_ROUNDS):
-        a = _select_views(e, rng.choice(own_views, len(own_views)))
-        b = _select_views(reference, rng.choice(ref_views, len(ref_views)))
+        a = _select_views(e, own_by_view, rng.choice(own_views, len(own_views)))
+        b = _select_views(reference, ref_by_view, rng.choice(ref_views, len(ref_views)))
         a_w, b_w = mix_weights(a, b)
         diffs.append(np.subtract(figures(a, a_w), figures(b, b_w)))
     lo, hi = np.nanpercentile(np.array(diffs), [2.5, 97.5], axis=0)
@@ -204,7 +212,7 @@ def by_depth(e: dict[str, np.ndarray]) -> str:
     for k, (lo, hi) in enumerate(zip(DEPTH_BINS_M[:-1], DEPTH_BINS_M[1:], strict=True)):
         here = e["rel"][b == k]
         name = f"{lo:.0f}-{hi:.0f}" if np.isfinite(hi) else f">{lo:.0f}"
-        p99 = f"{np.percentile(here, 99) * 100:.2f}" if len(here) else "-"
+        p99 = f"{_p99(here):.2f}" if len(here) else "-"
         cells.append(f"{name} m {100 * len(here) / max(len(b), 1):.0f}% {p99}")
     return "    by depth (share, p99 rel %): " + "; ".join(cells)
 
