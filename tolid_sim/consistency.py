@@ -168,7 +168,7 @@ def _class_agreement(
     if radius_px > 0.5 and not class_ok.all():
         H, W = image.shape
         miss = np.flatnonzero(~class_ok)
-        u, v = uv[keep][miss, 0], uv[keep][miss, 1]
+        u, v = uv[keep][miss].T
         u0, v0 = np.rint(u).astype(np.int64), np.rint(v).astype(np.int64)
         reach = int(np.ceil(radius_px))
         for dy in range(-reach, reach + 1):
